@@ -1,0 +1,124 @@
+"""The experiment set-up: building, weights, delays and ground motion.
+
+A set-up is read from a ROS 2 parameters file (the same file the nodes take
+with ``--params-file``): the '/**' section holds what every node needs (the
+building and the sampling period), the 'plant', 'controller' and 'delay'
+sections hold their own parameters.  The bundled ``config/paper.yaml`` is
+the paper's set-up and the default.
+"""
+
+from dataclasses import dataclass, field, replace
+from importlib import resources
+import pathlib
+
+import numpy as np
+import yaml
+
+from .lqr import weight_matrix
+from .model import ShearBuilding
+
+
+class ConfigError(ValueError):
+    """A parameters file that cannot be read as a set-up."""
+
+
+def default_config_path():
+    """Return the path of the bundled parameters file of the paper's set-up."""
+    return pathlib.Path(str(resources.files('delay_lqr_ros') / 'config' / 'paper.yaml'))
+
+
+@dataclass(frozen=True)
+class Setup:
+    """Everything that defines one episode.
+
+    Attributes
+    ----------
+    building : ShearBuilding
+    sample_period : float
+        T [s].
+    q : ndarray, shape (2n, 2n)
+        State weight.
+    r : ndarray, shape (r, r)
+        Input weight.
+    record : str
+        Bundled record name or path of a .AT2 / .csv file.
+    pga_g : float
+        Target peak ground acceleration over the episode [g].
+    duration : float
+        Episode length [s].
+    design_delay : float
+        Delay the controller compensates [s].
+    delay : float
+        Actual actuator delay [s].
+    force_limit : float
+        Actuator force limit [N]; 0 means none.
+    """
+
+    building: ShearBuilding
+    sample_period: float = 0.002
+    q: np.ndarray = field(default=None, repr=False)
+    r: np.ndarray = field(default=None, repr=False)
+    record: str = 'elcentro_1940_ns'
+    pga_g: float = 0.12
+    duration: float = 8.0
+    design_delay: float = 0.0
+    delay: float = 0.0
+    force_limit: float = 0.0
+
+    @property
+    def n_samples(self):
+        """Number of samples N of the episode."""
+        return int(round(self.duration / self.sample_period))
+
+    def with_changes(self, **changes):
+        """Return a copy with some fields replaced."""
+        return replace(self, **changes)
+
+
+def _parameters(document, section, path):
+    node = document.get(section) or {}
+    if not isinstance(node, dict) or not isinstance(node.get('ros__parameters', {}), dict):
+        raise ConfigError(f'{path}: section {section!r} must hold a ros__parameters mapping')
+    return node.get('ros__parameters') or {}
+
+
+def load_setup(path=None):
+    """Read a set-up from a ROS 2 parameters file.
+
+    Parameters
+    ----------
+    path : str or path-like, optional
+        The file; the bundled paper set-up when omitted.
+
+    Returns
+    -------
+    Setup
+    """
+    path = pathlib.Path(path) if path is not None else default_config_path()
+    try:
+        document = yaml.safe_load(path.read_text())
+    except OSError as exc:
+        raise ConfigError(f'{path}: cannot read the parameters file ({exc.strerror})') from exc
+    except yaml.YAMLError as exc:
+        raise ConfigError(f'{path}: not valid YAML ({exc})') from exc
+    if not isinstance(document, dict):
+        raise ConfigError(f'{path}: expected a ROS 2 parameters file (a mapping of node names)')
+    params = {}
+    for section in ('/**', 'plant', 'controller', 'delay'):
+        params.update(_parameters(document, section, path))
+    missing = [key for key in ('masses', 'stiffnesses', 'dampings', 'actuator_stories', 'q', 'r')
+               if key not in params]
+    if missing:
+        raise ConfigError(f'{path}: missing parameters {missing}')
+    try:
+        building = ShearBuilding(params['masses'], params['stiffnesses'], params['dampings'],
+                                 params['actuator_stories'])
+        q = weight_matrix('q', params['q'], 2 * building.n)
+        r = weight_matrix('r', params['r'], building.r)
+        numbers = {key: float(params[key]) for key in
+                   ('sample_period', 'pga_g', 'duration', 'design_delay', 'delay', 'force_limit')
+                   if key in params}
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f'{path}: {exc}') from exc
+    return Setup(building=building, q=q, r=r, record=str(params.get('record', Setup.record)),
+                 **numbers)

@@ -1,0 +1,88 @@
+"""The delay-compensated control law with its own buffer of issued commands."""
+
+import numpy as np
+
+
+class ControlLawError(ValueError):
+    """A state or a design the control law cannot use."""
+
+
+class DelayCompensatedLaw:
+    """U(k) = -L1 Z(k) - L2 U(k-l) - ... - L_{l+1} U(k-1) (paper eq. 30).
+
+    The law remembers the commands it issued itself, so a new design with a
+    longer delay starts from the commands really sent, not from zeros.
+
+    Parameters
+    ----------
+    design : lqr.Design
+        Gain over [Z; U(k-l); ...; U(k-1)].
+    n_state : int
+        Size of Z (2n).
+    r : int
+        Number of actuators.
+    capacity : int, optional
+        Number of past commands kept, at least ``design.l``; size it for the
+        longest design delay you will retune to.
+    """
+
+    def __init__(self, design, n_state, r, capacity=0):
+        self._n_state = n_state
+        self._r = r
+        self._issued = np.zeros((max(capacity, design.l), r))
+        self.retune(design)
+
+    @property
+    def design(self):
+        """The design in use."""
+        return self._design
+
+    @property
+    def capacity(self):
+        """How many past commands are kept."""
+        return self._issued.shape[0]
+
+    def retune(self, design):
+        """Use a new design from the next command on; the history is kept.
+
+        Parameters
+        ----------
+        design : lqr.Design
+        """
+        expected = (self._r, self._n_state + design.l * self._r)
+        if design.gain.shape != expected:
+            raise ControlLawError(
+                f'gain: expected shape {expected} for l = {design.l}, got {design.gain.shape}')
+        if design.l > self.capacity:
+            raise ControlLawError(
+                f'design delay needs {design.l} past commands but only {self.capacity} are kept')
+        self._design = design
+        self._state_gain = design.gain[:, :self._n_state]
+        self._history_gain = design.gain[:, self._n_state:]
+
+    def command(self, z):
+        """Compute and record the command for the state ``z``.
+
+        Parameters
+        ----------
+        z : ndarray, shape (n_state,)
+            Drifts [m] and drift velocities [m/s].
+
+        Returns
+        -------
+        ndarray, shape (r,)
+            Command [N].
+        """
+        z = np.asarray(z, dtype=float)
+        if z.shape != (self._n_state,) or not np.all(np.isfinite(z)):
+            raise ControlLawError(f'state: expected {self._n_state} finite values, got {z}')
+        u = -self._state_gain @ z
+        periods = self._design.l
+        if periods:
+            u -= self._history_gain @ self._issued[self.capacity - periods:].ravel()
+        if not np.all(np.isfinite(u)):
+            raise ControlLawError(f'command is not finite: {u}')
+        if self.capacity:
+            self._issued[:-1] = self._issued[1:]
+            self._issued[-1] = u
+        return u

@@ -1,0 +1,195 @@
+"""Exact zero-order-hold discretization with a (fractional) input delay.
+
+The delay is written lambda = l T - mbar with an integer l >= 1 and
+0 <= mbar < T (lambda = 0 gives l = 0).  Over one sample the state obeys
+(paper eq. 8 and 14)::
+
+    Z(k+1) = F Z(k) + Ga U(k-l) + Gb U(k-l+1)
+
+with F = F(T), Ga = F(mbar) G(T - mbar), Gb = G(mbar), F(t) = e^{At},
+G(t) = int_0^t e^{As} ds B.  Every integral comes from one block matrix
+exponential, which also works when A is singular.
+"""
+
+import math
+
+import numpy as np
+from scipy.linalg import expm
+
+NS_PER_S = 1_000_000_000
+_INTEGER_TOLERANCE = 1e-9
+
+
+class DelayError(ValueError):
+    """A delay or sampling period that cannot be used."""
+
+
+def decompose_delay(delay, sample_period):
+    """Split a delay into whole sampling periods and a fractional remainder.
+
+    Parameters
+    ----------
+    delay : float
+        Delay lambda [s], >= 0.
+    sample_period : float
+        Sampling period T [s], > 0.
+
+    Returns
+    -------
+    l : int
+        Number of periods, so that lambda = l T - mbar (0 when lambda = 0).
+    mbar : float
+        Remainder [s], 0 <= mbar < T.
+
+    Notes
+    -----
+    A quotient within 1e-9 (relative) of an integer counts as that integer:
+    0.2 / 0.002 is 100.00000000000001 in floating point, and means l = 100,
+    mbar = 0.
+    """
+    if not (math.isfinite(sample_period) and sample_period > 0):
+        raise DelayError(f'sample period must be a finite number > 0 s, got {sample_period!r}')
+    if not (math.isfinite(delay) and delay >= 0):
+        raise DelayError(f'delay must be a finite number >= 0 s, got {delay!r}')
+    quotient = delay / sample_period
+    nearest = round(quotient)
+    if abs(quotient - nearest) <= _INTEGER_TOLERANCE * max(1.0, quotient):
+        return int(nearest), 0.0
+    periods = math.ceil(quotient)
+    return periods, periods * sample_period - delay
+
+
+def seconds_to_ns(seconds):
+    """Return a time in whole nanoseconds (the resolution of ROS stamps)."""
+    return int(round(seconds * NS_PER_S))
+
+
+def transition(a, b, tau):
+    """Return F(tau) = e^{A tau} and G(tau) = int_0^tau e^{As} ds B.
+
+    Parameters
+    ----------
+    a : array_like, shape (N, N)
+    b : array_like, shape (N, r)
+    tau : float
+        Interval [s], >= 0.
+
+    Returns
+    -------
+    F : ndarray, shape (N, N)
+    G : ndarray, shape (N, r)
+    """
+    a = np.atleast_2d(np.asarray(a, dtype=float))
+    b = np.asarray(b, dtype=float).reshape(a.shape[0], -1)
+    n, r = b.shape
+    block = np.zeros((n + r, n + r))
+    block[:n, :n] = a
+    block[:n, n:] = b
+    phi = expm(block * tau)
+    return phi[:n, :n], phi[:n, n:]
+
+
+def discretize(a, b, sample_period, mbar=0.0):
+    """Return the delayed-input discretization F, Ga, Gb (paper eq. 15-17).
+
+    Parameters
+    ----------
+    a : array_like, shape (N, N)
+    b : array_like, shape (N, r)
+    sample_period : float
+        T [s].
+    mbar : float
+        Fractional part of the delay [s], 0 <= mbar < T.
+
+    Returns
+    -------
+    F : ndarray, shape (N, N)
+    Ga : ndarray, shape (N, r)
+        Weight of U(k-l), which acts for the first T - mbar of the sample.
+    Gb : ndarray, shape (N, r)
+        Weight of U(k-l+1), which acts for the last mbar; zero when mbar = 0.
+    """
+    if not 0.0 <= mbar < sample_period:
+        raise DelayError(f'mbar must lie in [0, T) = [0, {sample_period}) s, got {mbar!r}')
+    f, g = transition(a, b, sample_period)
+    if mbar == 0.0:
+        return f, g, np.zeros_like(g)
+    f_m, g_m = transition(a, b, mbar)
+    _, g_rest = transition(a, b, sample_period - mbar)
+    return f, f_m @ g_rest, g_m
+
+
+class SampleIntegrator:
+    """Exact integration of the building over one sampling period.
+
+    The actuator force is piecewise constant (it switches when a delayed
+    command reaches the structure) and the ground acceleration is linear
+    between the sample instants.
+
+    Parameters
+    ----------
+    a : array_like, shape (N, N)
+    b : array_like, shape (N, r)
+    e : array_like, shape (N,)
+        Input vector of the ground acceleration.
+    sample_period : float
+        T [s]; it is kept in whole nanoseconds, like the stamps.
+    """
+
+    def __init__(self, a, b, e, sample_period):
+        self._a = np.asarray(a, dtype=float)
+        self._b = np.asarray(b, dtype=float).reshape(self._a.shape[0], -1)
+        self._e = np.asarray(e, dtype=float).reshape(-1)
+        self.period_ns = seconds_to_ns(sample_period)
+        if self.period_ns <= 0:
+            raise DelayError(f'sample period must be > 0 s, got {sample_period!r}')
+        self._segments = {}
+
+    def _segment(self, duration_ns):
+        """Return F(h), G(h), and the ground weights for a segment of h ns."""
+        cached = self._segments.get(duration_ns)
+        if cached is None:
+            n, r = self._b.shape
+            # State [Z; u; ag; ag'] with u, ag' constant over the segment.
+            block = np.zeros((n + r + 2, n + r + 2))
+            block[:n, :n] = self._a
+            block[:n, n:n + r] = self._b
+            block[:n, n + r] = self._e
+            block[n + r, n + r + 1] = 1.0
+            phi = expm(block * (duration_ns / NS_PER_S))
+            cached = (phi[:n, :n], phi[:n, n:n + r], phi[:n, n + r], phi[:n, n + r + 1])
+            self._segments[duration_ns] = cached
+        return cached
+
+    def step(self, z, g0, g1, segments):
+        """Advance the state by one sampling period.
+
+        Parameters
+        ----------
+        z : ndarray, shape (N,)
+            State at the start of the sample.
+        g0, g1 : float
+            Ground acceleration [m/s^2] at the start and at the end of the sample.
+        segments : sequence of (int, ndarray of shape (r,))
+            (duration in ns, force [N]) in time order; the durations add up to
+            the sampling period.
+
+        Returns
+        -------
+        ndarray, shape (N,)
+            State at the end of the sample.
+        """
+        if sum(duration for duration, _ in segments) != self.period_ns:
+            raise DelayError(
+                f'segment durations must add up to the sample period ({self.period_ns} ns), '
+                f'got {[duration for duration, _ in segments]}')
+        slope = (g1 - g0) / (self.period_ns / NS_PER_S)
+        start_ns = 0
+        for duration_ns, force in segments:
+            if duration_ns == 0:
+                continue
+            f, g, w_ground, w_slope = self._segment(duration_ns)
+            ground = g0 + slope * (start_ns / NS_PER_S)
+            z = f @ z + g @ force + w_ground * ground + w_slope * slope
+            start_ns += duration_ns
+        return z

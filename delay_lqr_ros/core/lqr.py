@@ -1,0 +1,276 @@
+"""Discrete LQR gains for a plant whose input acts with a delay.
+
+The delayed plant Z(k+1) = F Z(k) + Ga U(k-l) + Gb U(k-l+1) is put in the
+standard form of the paper (eq. 11-13, 18-19) with the augmented state
+Z_bar(k) = [Z(k); U(k-l); ...; U(k-1)] and the cost
+J = sum Z_bar' diag(Q, 0) Z_bar + U' R U.  Its optimal law (eq. 30) is
+
+    U(k) = -L1 Z(k) - L2 U(k-l) - ... - L_{l+1} U(k-1).
+
+Two ways compute L: the DARE of the (N + l r)-dimensional augmented system,
+and the equivalent predictor form, which solves a DARE of size N + r only and
+applies its gain to the state predicted l - 1 steps ahead.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import solve_discrete_are
+
+from .discretization import decompose_delay, discretize
+
+METHODS = ('predictor', 'dare')
+
+
+class WeightError(ValueError):
+    """Weighting matrices or a system that admit no LQR design."""
+
+
+def weight_matrix(name, values, dim):
+    """Build a weighting matrix from a flat list of numbers.
+
+    Parameters
+    ----------
+    name : str
+        Name used in error messages (e.g. ``'q'``).
+    values : sequence of float
+        ``dim`` diagonal entries, or ``dim * dim`` entries of the full matrix
+        in row-major order.
+    dim : int
+        Size of the matrix.
+
+    Returns
+    -------
+    ndarray, shape (dim, dim)
+    """
+    flat = np.asarray(values, dtype=float).ravel()
+    if flat.size == dim:
+        return np.diag(flat)
+    if flat.size == dim * dim:
+        return flat.reshape(dim, dim)
+    raise WeightError(
+        f'{name}: expected {dim} diagonal entries or {dim * dim} entries of the full '
+        f'{dim}x{dim} matrix, got {flat.size}')
+
+
+def check_weights(q, r, n_state, n_input):
+    """Check LQR weights; raise WeightError with the reason if unusable.
+
+    Parameters
+    ----------
+    q : array_like, shape (n_state, n_state)
+        State weight, symmetric positive semidefinite.
+    r : array_like, shape (n_input, n_input)
+        Input weight, symmetric positive definite.
+    n_state, n_input : int
+        Expected sizes.
+    """
+    for name, mat, dim, definite in (('Q', q, n_state, False), ('R', r, n_input, True)):
+        mat = np.asarray(mat, dtype=float)
+        if mat.shape != (dim, dim):
+            raise WeightError(f'{name}: expected shape ({dim}, {dim}), got {mat.shape}')
+        if not np.all(np.isfinite(mat)):
+            raise WeightError(f'{name}: entries must be finite')
+        scale = max(np.max(np.abs(mat)), np.finfo(float).tiny)
+        if np.max(np.abs(mat - mat.T)) > 1e-12 * scale:
+            raise WeightError(f'{name}: must be symmetric')
+        smallest = np.min(np.linalg.eigvalsh((mat + mat.T) / 2))
+        if definite and smallest <= 0:
+            raise WeightError(f'{name}: must be positive definite (smallest eigenvalue '
+                              f'{smallest:.3g})')
+        if not definite and smallest < -1e-12 * scale:
+            raise WeightError(f'{name}: must be positive semidefinite (smallest eigenvalue '
+                              f'{smallest:.3g})')
+
+
+def _check_stabilizable(f, g):
+    """Raise WeightError unless (F, G) is stabilizable (PBH test)."""
+    eigvals = np.linalg.eigvals(f)
+    n = f.shape[0]
+    for lam in eigvals[np.abs(eigvals) >= 1.0 - 1e-12]:
+        pbh = np.hstack([lam * np.eye(n) - f, g])
+        if np.linalg.matrix_rank(pbh, tol=1e-10 * max(1.0, np.linalg.norm(pbh))) < n:
+            raise WeightError(
+                f'(F, G) is not stabilizable: the mode with eigenvalue {lam:.6g} cannot be '
+                f'moved by the actuators')
+
+
+def dlqr(f, g, q, r):
+    """Return the discrete LQR gain K (u = -K z) and the DARE solution S.
+
+    Parameters
+    ----------
+    f : ndarray, shape (N, N)
+    g : ndarray, shape (N, m)
+    q : ndarray, shape (N, N)
+    r : ndarray, shape (m, m)
+
+    Returns
+    -------
+    K : ndarray, shape (m, N)
+        K = (R + G' S G)^-1 G' S F (paper eq. 25).
+    S : ndarray, shape (N, N)
+    """
+    _check_stabilizable(f, g)
+    s = solve_discrete_are(f, g, q, r)
+    k = np.linalg.solve(r + g.T @ s @ g, g.T @ s @ f)
+    return k, s
+
+
+def augmented_system(f, ga, gb, periods):
+    """Return the standard form F_bar, G_bar of the delayed plant.
+
+    Parameters
+    ----------
+    f : ndarray, shape (N, N)
+    ga, gb : ndarray, shape (N, r)
+        Weights of U(k-l) and U(k-l+1) (``gb`` zero for a whole-period delay).
+    periods : int
+        Delay l in whole periods, >= 1.
+
+    Returns
+    -------
+    F_bar : ndarray, shape (N + l r, N + l r)
+    G_bar : ndarray, shape (N + l r, r)
+        For the state [Z(k); U(k-l); ...; U(k-1)].  With l = 1 the command
+        U(k-l+1) = U(k) enters G_bar directly.
+    """
+    n, r = ga.shape
+    dim = n + periods * r
+    f_bar = np.zeros((dim, dim))
+    g_bar = np.zeros((dim, r))
+    f_bar[:n, :n] = f
+    f_bar[:n, n:n + r] = ga
+    if periods >= 2:
+        f_bar[:n, n + r:n + 2 * r] = gb
+    else:
+        g_bar[:n] = gb
+    f_bar[n:dim - r, n + r:] = np.eye((periods - 1) * r)
+    g_bar[dim - r:] = np.eye(r)
+    return f_bar, g_bar
+
+
+def _predictor_gain(f, ga, gb, periods, q, r):
+    """Closed-form delayed LQR gain through the (N + r)-state predictor."""
+    n, m = ga.shape
+    # y(k) = [Z(k); U(k-l)] driven by v(k) = U(k-l+1): an (l-1)-step input delay.
+    f_y = np.block([[f, ga], [np.zeros((m, n + m))]])
+    g_y = np.vstack([gb, np.eye(m)])
+    q_y = np.zeros((n + m, n + m))
+    q_y[:n, :n] = q
+    k_y, _ = dlqr(f_y, g_y, q_y, r)
+    gain = np.zeros((m, n + periods * m))
+    # U(k) = -K_y y_hat(k+l-1); the prediction weighs U(k-1-i) by K_y F_y^i G_y.
+    weighted = k_y
+    for i in range(periods - 1):
+        col = n + (periods - 1 - i) * m
+        gain[:, col:col + m] = weighted @ g_y
+        weighted = weighted @ f_y
+    gain[:, :n + m] = weighted
+    return gain
+
+
+def delayed_lqr_gain(f, ga, gb, periods, q, r, method='predictor'):
+    """Return the delay-compensated LQR gain L over [Z; U(k-l); ...; U(k-1)].
+
+    Parameters
+    ----------
+    f : ndarray, shape (N, N)
+    ga, gb : ndarray, shape (N, r)
+        Delayed input weights from :func:`discretize`.
+    periods : int
+        Delay l in whole periods (0: no delay, then ``ga`` is G).
+    q : ndarray, shape (N, N)
+        State weight.
+    r : ndarray, shape (r, r)
+        Input weight.
+    method : {'predictor', 'dare'}
+        'predictor' (default) solves an (N + r)-dimensional DARE and costs
+        O(l N^2) more; 'dare' solves the (N + l r)-dimensional augmented DARE.
+
+    Returns
+    -------
+    ndarray, shape (r, N + l r)
+        L = [L1, L2, ..., L_{l+1}]; U(k) = -L Z_bar(k).
+    """
+    if method not in METHODS:
+        raise WeightError(f'method: expected one of {METHODS}, got {method!r}')
+    f = np.asarray(f, dtype=float)
+    n = f.shape[0]
+    check_weights(q, r, n, np.shape(ga)[1])
+    # Work with commands v = U / sqrt(R) (R' = I): with the paper's R = 1.8e-10 the
+    # unscaled augmented DARE loses about six digits.
+    scale = np.linalg.inv(np.linalg.cholesky(r)).T
+    unscale = np.linalg.inv(scale)
+    ga = np.asarray(ga, dtype=float) @ scale
+    gb = np.asarray(gb, dtype=float) @ scale
+    eye = np.eye(scale.shape[0])
+    if periods == 0:
+        gain = dlqr(f, ga, q, eye)[0]
+    elif method == 'predictor':
+        gain = _predictor_gain(f, ga, gb, periods, q, eye)
+    else:
+        f_bar, g_bar = augmented_system(f, ga, gb, periods)
+        q_bar = np.zeros_like(f_bar)
+        q_bar[:n, :n] = q
+        gain = dlqr(f_bar, g_bar, q_bar, eye)[0]
+    gain = scale @ gain
+    for i in range(periods):
+        block = slice(n + i * eye.shape[0], n + (i + 1) * eye.shape[0])
+        gain[:, block] = gain[:, block] @ unscale
+    return gain
+
+
+@dataclass(frozen=True)
+class Design:
+    """A delay-compensated gain and the delay it was designed for.
+
+    Attributes
+    ----------
+    delay : float
+        Design delay [s].
+    l : int
+        Whole periods of the delay.
+    mbar : float
+        Fractional remainder [s]: delay = l T - mbar.
+    gain : ndarray, shape (r, 2n + l r)
+        L over [Z; U(k-l); ...; U(k-1)].
+    """
+
+    delay: float
+    l: int
+    mbar: float
+    gain: np.ndarray
+
+    def partitions(self, n_state):
+        """Return [L1, L2, ..., L_{l+1}] (L1 multiplies Z, L_{i+1} multiplies U(k-l+i-1))."""
+        r = self.gain.shape[0]
+        blocks = [self.gain[:, :n_state]]
+        blocks += [self.gain[:, n_state + i * r:n_state + (i + 1) * r] for i in range(self.l)]
+        return blocks
+
+
+def design_gain(building, sample_period, q, r, design_delay, method='predictor'):
+    """Design the delay-compensated LQR for a building.
+
+    Parameters
+    ----------
+    building : ShearBuilding
+    sample_period : float
+        T [s].
+    q : array_like, shape (2n, 2n)
+    r : array_like, shape (r, r)
+    design_delay : float
+        Delay [s] the controller compensates, fractional periods included.
+    method : {'predictor', 'dare'}
+
+    Returns
+    -------
+    Design
+    """
+    periods, mbar = decompose_delay(design_delay, sample_period)
+    a, b, _ = building.state_space()
+    f, ga, gb = discretize(a, b, sample_period, mbar)
+    gain = delayed_lqr_gain(f, ga, gb, periods, np.asarray(q, float), np.asarray(r, float),
+                            method)
+    return Design(delay=float(design_delay), l=periods, mbar=mbar, gain=gain)

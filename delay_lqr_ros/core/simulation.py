@@ -1,0 +1,151 @@
+"""Reference closed-loop simulation, exact between samples.
+
+This is the ROS-free twin of the node loop: the same control law class, the
+same sample integrator and the same force schedule, so a lockstep run
+through the nodes reproduces it to round-off.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .controller import DelayCompensatedLaw
+from .discretization import decompose_delay, SampleIntegrator, seconds_to_ns
+from .stability import spectral_radius
+
+DIVERGENCE_DRIFT = 1.0
+"""Drift [m] beyond which a run counts as diverged and stops (a story of a
+real building has failed long before)."""
+
+
+def is_diverged(z, limit=DIVERGENCE_DRIFT):
+    """Return True if a state is non-finite or a drift exceeds ``limit`` [m]."""
+    n = z.shape[0] // 2
+    return not np.all(np.isfinite(z)) or bool(np.max(np.abs(z[:n])) > limit)
+
+
+def saturate(force, force_limit):
+    """Clip each actuator force to +-force_limit [N]; a limit of 0 means none."""
+    return np.clip(force, -force_limit, force_limit) if force_limit > 0 else force
+
+
+def peaks(drift, accel, command, stable):
+    """Return the peak summary of a run.
+
+    Parameters
+    ----------
+    drift : ndarray, shape (N, n)
+        Interstory drifts [m].
+    accel : ndarray, shape (N, n)
+        Absolute floor accelerations [m/s^2].
+    command : ndarray, shape (N, r)
+        Issued commands [N].
+    stable : bool
+
+    Returns
+    -------
+    dict
+        ``drift_m`` and ``accel_m_s2`` (per story), ``force_N`` (max |U|)
+        and ``stable``.
+    """
+    def column_max(values):
+        return np.max(np.abs(values), axis=0).tolist() if len(values) else []
+
+    return {
+        'drift_m': column_max(drift),
+        'accel_m_s2': column_max(accel),
+        'force_N': float(np.max(np.abs(command))) if command.size else 0.0,
+        'stable': bool(stable),
+    }
+
+
+@dataclass
+class SimulationResult:
+    """Time histories of a run, sampled at kT (k = 0 .. N-1).
+
+    ``accel`` and ``applied`` are taken just after kT, with the force that acts
+    from kT on.  A diverged run stops early: the arrays end at ``diverged_at``.
+    """
+
+    time: np.ndarray
+    drift: np.ndarray
+    drift_velocity: np.ndarray
+    accel: np.ndarray
+    command: np.ndarray
+    applied: np.ndarray
+    ground: np.ndarray
+    stable: bool
+    diverged_at: object = None
+    spectral_radius: float = float('nan')
+
+    def peaks(self):
+        """Return the peak summary (see :func:`peaks`)."""
+        return peaks(self.drift, self.accel, self.command, self.stable)
+
+
+def simulate(building, sample_period, ground, design=None, actual_delay=0.0, force_limit=0.0):
+    """Simulate the closed loop under a ground motion.
+
+    Parameters
+    ----------
+    building : ShearBuilding
+    sample_period : float
+        T [s].
+    ground : array_like, shape (N + 1,)
+        Ground acceleration [m/s^2] at kT, k = 0..N; linear in between.
+    design : lqr.Design, optional
+        Controller; None simulates the uncontrolled building.
+    actual_delay : float
+        Delay [s] with which commands reach the structure.
+    force_limit : float
+        Actuator force limit [N] applied to the force that reaches the
+        structure; 0 means none.
+
+    Returns
+    -------
+    SimulationResult
+    """
+    ground = np.asarray(ground, dtype=float)
+    n_samples = ground.size - 1
+    a, b, e = building.state_space()
+    ca, da = building.absolute_acceleration_output()
+    integrator = SampleIntegrator(a, b, e, sample_period)
+    n, r = building.n, building.r
+    lag, _ = decompose_delay(actual_delay, sample_period)
+    mbar_ns = lag * integrator.period_ns - seconds_to_ns(actual_delay)
+    law = None if design is None else DelayCompensatedLaw(design, 2 * n, r)
+    zero = np.zeros(r)
+
+    z = np.zeros(2 * n)
+    states = np.zeros((n_samples, 2 * n))
+    commands = np.zeros((n_samples, r))
+    applied = np.zeros((n_samples, r))
+    accel = np.zeros((n_samples, n))
+    diverged_at = None
+    for k in range(n_samples):
+        if is_diverged(z):
+            diverged_at = k
+            break
+        states[k] = z
+        if law is not None:
+            commands[k] = law.command(z)
+        first = saturate(commands[k - lag], force_limit) if k >= lag else zero
+        if mbar_ns and k - lag + 1 >= 0:
+            # U(k-l+1) reaches the structure mbar before the end of the sample.
+            second = saturate(commands[k - lag + 1], force_limit)
+            segments = [(integrator.period_ns - mbar_ns, first), (mbar_ns, second)]
+        else:
+            segments = [(integrator.period_ns, first)]
+        applied[k] = first
+        accel[k] = ca @ z + da @ first
+        z = integrator.step(z, ground[k], ground[k + 1], segments)
+
+    end = n_samples if diverged_at is None else diverged_at
+    rho = 0.0 if design is None else spectral_radius(building, sample_period, design,
+                                                     actual_delay)
+    stable = diverged_at is None and (design is None or rho < 1.0)
+    return SimulationResult(
+        time=np.arange(end) * sample_period, drift=states[:end, :n],
+        drift_velocity=states[:end, n:], accel=accel[:end], command=commands[:end],
+        applied=applied[:end], ground=ground[:end], stable=stable, diverged_at=diverged_at,
+        spectral_radius=rho)

@@ -1,0 +1,79 @@
+"""Control law buffer and the set-up file reader."""
+
+import numpy as np
+import pytest
+
+from delay_lqr_ros.core.config import ConfigError, default_config_path, load_setup
+from delay_lqr_ros.core.controller import ControlLawError, DelayCompensatedLaw
+from delay_lqr_ros.core.lqr import Design
+
+
+def test_law_uses_its_own_past_commands():
+    gain = np.array([[1.0, 0.0, 0.5, 0.25]])  # L1 = [1, 0], L2 (U(k-2)) = 0.5, L3 (U(k-1)) = .25
+    law = DelayCompensatedLaw(Design(0.004, 2, 0.0, gain), 2, 1)
+    u = [law.command(np.array([z, 0.0]))[0] for z in (1.0, 2.0, 3.0)]
+    assert u[0] == -1.0
+    assert u[1] == -2.0 - 0.25 * u[0]
+    assert u[2] == -3.0 - 0.5 * u[0] - 0.25 * u[1]
+
+
+def test_retune_keeps_the_issued_history():
+    law = DelayCompensatedLaw(Design(0.0, 0, 0.0, np.array([[1.0, 0.0]])), 2, 1, capacity=3)
+    issued = [law.command(np.array([z, 0.0]))[0] for z in (1.0, 2.0, 3.0)]
+    law.retune(Design(0.006, 3, 0.0, np.array([[0.0, 0.0, 1.0, 10.0, 100.0]])))
+    assert law.command(np.zeros(2))[0] == -(issued[0] + 10 * issued[1] + 100 * issued[2])
+
+
+def test_law_errors():
+    law = DelayCompensatedLaw(Design(0.0, 0, 0.0, np.array([[1.0, 0.0]])), 2, 1, capacity=1)
+    with pytest.raises(ControlLawError, match='state: expected 2 finite values'):
+        law.command(np.array([np.nan, 0.0]))
+    with pytest.raises(ControlLawError, match='needs 2 past commands but only 1 are kept'):
+        law.retune(Design(0.004, 2, 0.0, np.zeros((1, 4))))
+    with pytest.raises(ControlLawError, match=r'gain: expected shape \(1, 3\)'):
+        law.retune(Design(0.002, 1, 0.0, np.zeros((1, 4))))
+
+
+def test_default_setup_is_the_paper():
+    setup = load_setup()
+    assert default_config_path().is_file()
+    assert setup.building.n == 3 and setup.building.actuator_stories == (1,)
+    assert setup.sample_period == 0.002 and setup.n_samples == 4000
+    np.testing.assert_array_equal(np.diag(setup.q), [1e5, 1e4, 1e3, 1, 1, 1])
+    assert setup.r[0, 0] == 1.806e-10 and setup.pga_g == 0.12 and setup.duration == 8.0
+
+
+def test_setup_from_a_users_file(tmp_path):
+    path = tmp_path / 'two.yaml'
+    path.write_text(
+        "/**:\n  ros__parameters:\n    sample_period: 0.005\n    masses: [2000.0, 1000.0]\n"
+        "    stiffnesses: [1.0e6, 5.0e5]\n    dampings: [100.0, 50.0]\n"
+        "    actuator_stories: [2]\ncontroller:\n  ros__parameters:\n"
+        "    q: [1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1]\n    r: [1.0e-8]\n"
+        "    design_delay: 0.05\ndelay:\n  ros__parameters:\n    delay: 0.05\n")
+    setup = load_setup(path)
+    assert setup.building.masses == (2000.0, 1000.0)
+    np.testing.assert_array_equal(setup.q, np.eye(4))
+    assert (setup.sample_period, setup.design_delay, setup.delay) == (0.005, 0.05, 0.05)
+    assert setup.record == 'elcentro_1940_ns'
+
+
+@pytest.mark.parametrize('text, message', [
+    ('a: [', 'not valid YAML'),
+    ('- 1\n- 2\n', 'expected a ROS 2 parameters file'),
+    ('plant:\n  ros__parameters: 3\n', "section 'plant' must hold a ros__parameters mapping"),
+    ('/**:\n  ros__parameters:\n    masses: [1.0]\n', 'missing parameters'),
+    ("/**:\n  ros__parameters:\n    masses: [1.0]\n    stiffnesses: [1.0]\n"
+     "    dampings: [0.0]\n    actuator_stories: [1]\n    q: [1, 1, 1]\n    r: [1]\n",
+     'q: expected 2 diagonal entries'),
+])
+def test_bad_setup_files(tmp_path, text, message):
+    path = tmp_path / 'bad.yaml'
+    path.write_text(text)
+    with pytest.raises(ConfigError, match=message):
+        load_setup(path)
+
+
+def test_missing_setup_file(tmp_path):
+    with pytest.raises(ConfigError, match='nope.yaml: cannot read the parameters file'):
+        load_setup(tmp_path / 'nope.yaml')

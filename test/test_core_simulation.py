@@ -1,0 +1,144 @@
+"""Reference simulation against independent integrations, and the paper's qualitative claims."""
+
+import numpy as np
+import pytest
+from scipy.linalg import expm
+
+from delay_lqr_ros.core.config import load_setup
+from delay_lqr_ros.core.controller import DelayCompensatedLaw
+from delay_lqr_ros.core.ground_motion import episode_ground
+from delay_lqr_ros.core.lqr import design_gain
+from delay_lqr_ros.core.simulation import simulate
+
+
+@pytest.fixture(scope='module')
+def setup():
+    return load_setup()
+
+
+@pytest.fixture(scope='module')
+def ground(setup):
+    return episode_ground(setup.record, setup.pga_g, setup.duration, setup.sample_period)
+
+
+def newmark_uncontrolled(building, ground, T, substeps=10):
+    """Average-acceleration Newmark in floor coordinates on a T/substeps grid."""
+    n = building.n
+    m = np.diag(building.masses)
+    k, c = building.stiffnesses, building.dampings
+    kk = np.zeros((n, n))
+    cc = np.zeros((n, n))
+    for i in range(n):
+        kk[i, i] += k[i]
+        cc[i, i] += c[i]
+        if i + 1 < n:
+            kk[i, i] += k[i + 1]
+            kk[i, i + 1] = kk[i + 1, i] = -k[i + 1]
+            cc[i, i] += c[i + 1]
+            cc[i, i + 1] = cc[i + 1, i] = -c[i + 1]
+    h = T / substeps
+    fine = np.interp(np.arange((ground.size - 1) * substeps + 1) * h,
+                     np.arange(ground.size) * T, ground)
+    x, v = np.zeros(n), np.zeros(n)
+    acc = np.linalg.solve(m, -m @ np.ones(n) * fine[0])
+    eff = m * 4 / h ** 2 + cc * 2 / h + kk
+    drifts, accels = [], []
+    for j in range(fine.size - 1):
+        if j % substeps == 0:
+            drifts.append(np.diff(np.concatenate([[0.0], x])))
+            accels.append(acc + fine[j])
+        load = (-m @ np.ones(n) * fine[j + 1] + m @ (4 / h ** 2 * x + 4 / h * v + acc)
+                + cc @ (2 / h * x + v))
+        x_new = np.linalg.solve(eff, load)
+        v_new = 2 / h * (x_new - x) - v
+        acc = 4 / h ** 2 * (x_new - x) - 4 / h * v - acc
+        x, v = x_new, v_new
+    return np.array(drifts), np.array(accels)
+
+
+def test_uncontrolled_equals_newmark(setup, ground):
+    result = simulate(setup.building, setup.sample_period, ground)
+    drift, accel = newmark_uncontrolled(setup.building, ground, setup.sample_period)
+    peaks = result.peaks()
+    np.testing.assert_allclose(peaks['drift_m'], np.max(np.abs(drift), axis=0), rtol=5e-3)
+    np.testing.assert_allclose(peaks['accel_m_s2'], np.max(np.abs(accel), axis=0), rtol=5e-3)
+    assert peaks['force_N'] == 0.0 and peaks['stable']
+
+
+def fine_step_closed_loop(setup, ground, design, delay, substeps=10):
+    """The closed loop with the plant stepped at T/10 and the force switched on that grid."""
+    building, T = setup.building, setup.sample_period
+    a, b, e = building.state_space()
+    n, r = 2 * building.n, building.r
+    h = T / substeps
+    block = np.zeros((n + r + 2, n + r + 2))
+    block[:n, :n], block[:n, n:n + r], block[:n, n + r] = a, b, e
+    block[n + r, n + r + 1] = 1.0
+    phi = expm(block * h)
+    f, g, w0, w1 = phi[:n, :n], phi[:n, n:n + r], phi[:n, n + r], phi[:n, n + r + 1]
+    law = DelayCompensatedLaw(design, n, r)
+    delay_steps = int(round(delay / h))
+    issued = []
+    z = np.zeros(n)
+    drift = []
+    for k in range(ground.size - 1):
+        drift.append(z[:building.n].copy())
+        issued.append(law.command(z))
+        slope = (ground[k + 1] - ground[k]) / T
+        for j in range(substeps):
+            source = (k * substeps + j - delay_steps)
+            force = issued[source // substeps] if source >= 0 else np.zeros(r)
+            z = f @ z + g @ force + w0 * (ground[k] + slope * j * h) + w1 * slope
+    return np.array(drift), np.array(issued)
+
+
+@pytest.mark.parametrize('delay', [0.159, 0.0034])
+def test_fractional_delay_equals_fine_step(setup, ground, delay):
+    d = design_gain(setup.building, setup.sample_period, setup.q, setup.r, delay)
+    result = simulate(setup.building, setup.sample_period, ground, d, delay)
+    drift, issued = fine_step_closed_loop(setup, ground, d, delay)
+    scale = np.max(np.abs(issued))
+    assert np.max(np.abs(result.command - issued)) < 1e-8 * scale
+    np.testing.assert_allclose(result.peaks()['drift_m'], np.max(np.abs(drift), axis=0),
+                               rtol=1e-8)
+
+
+@pytest.mark.parametrize('delay', [0.16, 0.2, 0.159, 0.199])
+def test_compensated_designs_are_stable_and_reduce_story_1_drift(setup, ground, delay):
+    uncontrolled = simulate(setup.building, setup.sample_period, ground).peaks()
+    d = design_gain(setup.building, setup.sample_period, setup.q, setup.r, delay)
+    controlled = simulate(setup.building, setup.sample_period, ground, d, delay)
+    assert controlled.stable and controlled.diverged_at is None
+    assert controlled.spectral_radius < 1
+    assert controlled.peaks()['drift_m'][0] < uncontrolled['drift_m'][0]
+
+
+def test_no_delay_design_with_6_ms_is_unstable(setup, ground):
+    d0 = design_gain(setup.building, setup.sample_period, setup.q, setup.r, 0.0)
+    assert simulate(setup.building, setup.sample_period, ground, d0, 0.004).stable
+    assert not simulate(setup.building, setup.sample_period, ground, d0, 0.006).stable
+
+
+def test_divergence_is_reported_not_overflowed(setup, ground):
+    d0 = design_gain(setup.building, setup.sample_period, setup.q, setup.r, 0.0)
+    result = simulate(setup.building, setup.sample_period, ground, d0, 0.02)
+    assert not result.stable and result.diverged_at is not None
+    assert result.drift.shape[0] == result.diverged_at
+    peaks = result.peaks()
+    assert all(np.isfinite(peaks['drift_m'])) and np.isfinite(peaks['force_N'])
+
+
+def test_force_limit_saturates_the_applied_force(setup, ground):
+    d0 = design_gain(setup.building, setup.sample_period, setup.q, setup.r, 0.0)
+    free = simulate(setup.building, setup.sample_period, ground, d0)
+    limited = simulate(setup.building, setup.sample_period, ground, d0, force_limit=1000.0)
+    assert np.max(np.abs(free.applied)) > 1000.0
+    assert np.max(np.abs(limited.applied)) == pytest.approx(1000.0)
+    np.testing.assert_array_equal(limited.applied, np.clip(limited.command, -1000, 1000))
+
+
+def test_applied_force_is_the_delayed_command(setup, ground):
+    d = design_gain(setup.building, setup.sample_period, setup.q, setup.r, 0.01)
+    result = simulate(setup.building, setup.sample_period, ground, d, 0.01)
+    np.testing.assert_array_equal(result.applied[5:], result.command[:-5])
+    assert not result.applied[:5].any()
