@@ -99,6 +99,11 @@ def build_parser():
     sim.add_argument('--engine', choices=ENGINES, default='core',
                      help='core: ROS-free reference simulation (default); ros: the four nodes')
     sim.set_defaults(handler=_simulate)
+
+    run = sub.add_parser('run', parents=[common],
+                         help='the four ROS 2 nodes in one process through the episode')
+    _episode_options(run)
+    run.set_defaults(handler=_run)
     return parser
 
 
@@ -219,6 +224,11 @@ def episode_peaks(setup, control=True, method='predictor', engine='core'):
 
 def _simulate(args, setup):
     peaks = peaks_json(episode_peaks(setup, not args.no_control, args.method, args.engine))
+    return peaks if args.json else peak_table(peaks)
+
+
+def _run(args, setup):
+    peaks = peaks_json(episode_peaks(setup, not args.no_control, args.method, 'ros'))
     return peaks if args.json else peak_table(peaks)
 
 
