@@ -1,0 +1,1 @@
+"""ROS 2 nodes: plant, controller, delay and recorder (thin wrappers around the core)."""

@@ -1,0 +1,124 @@
+"""Shared test set-up: confine ROS 2 to this machine before anything starts it.
+
+rcl reads the discovery settings when a context is initialised, so setting them here, when
+pytest loads this file and before any test module runs, covers every ``rclpy.init`` in the
+test process and, through :func:`subprocess_env`, in the processes the tests start.
+
+Environment read by the tests:
+
+``DELAY_LQR_REQUIRE_ROS=1``
+    rclpy and the message packages must import; without it, tests that need ROS are skipped
+    where rclpy is missing (CI sets it, so CI cannot pass by skipping them).
+``DELAY_LQR_REQUIRE_INSTALLED=1``
+    the package must be installed (pip or colcon), not only importable from the source tree.
+``DELAY_LQR_COLCON_PREFIX``
+    the package's colcon install prefix (what ``ros2 pkg prefix delay_lqr_ros`` prints: the
+    directory holding ``lib/delay_lqr_ros/`` and ``share/delay_lqr_ros/``); tests then check
+    and run the executables installed there.
+"""
+
+import importlib
+import os
+
+import pytest
+
+# A private domain per test process, so two test runs on one machine never see each other.
+# 42..91 keeps clear of the default domain 0 and inside Fast DDS's valid port range.
+ROS_DOMAIN_ID = str(42 + os.getpid() % 50)
+os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+os.environ['ROS_DOMAIN_ID'] = ROS_DOMAIN_ID
+# Static peers would be contacted whatever the range; the deprecated ROS_LOCALHOST_ONLY is
+# superseded by the range above.
+os.environ.pop('ROS_STATIC_PEERS', None)
+os.environ.pop('ROS_LOCALHOST_ONLY', None)
+
+REQUIRE_ROS = os.environ.get('DELAY_LQR_REQUIRE_ROS') == '1'
+ROS_MODULES = ('rclpy', 'std_msgs.msg', 'sensor_msgs.msg', 'rosgraph_msgs.msg')
+
+
+def pytest_configure(config):
+    """Fail the whole run at once when ROS is required but cannot be imported."""
+    if not REQUIRE_ROS:
+        return
+    for name in ROS_MODULES:
+        try:
+            importlib.import_module(name)
+        except ImportError as error:
+            raise pytest.UsageError(
+                'DELAY_LQR_REQUIRE_ROS=1 but {!r} cannot be imported ({}); install the ROS 2 '
+                "wheels with pip install '.[kilted]' (or '.[jazzy]') or source a ROS 2 "
+                'installation'.format(name, error)) from error
+
+
+def pytest_report_header(config):
+    """Show the DDS confinement and where the package under test comes from."""
+    import delay_lqr_ros
+
+    return [
+        'ROS_AUTOMATIC_DISCOVERY_RANGE={} ROS_DOMAIN_ID={} DELAY_LQR_REQUIRE_ROS={}'.format(
+            os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'], ROS_DOMAIN_ID, int(REQUIRE_ROS)),
+        'delay_lqr_ros imported from {}'.format(os.path.dirname(delay_lqr_ros.__file__)),
+    ]
+
+
+def require_rclpy():
+    """
+    Return the rclpy module, skipping the calling test where ROS 2 is not installed.
+
+    Returns
+    -------
+    module
+        ``rclpy``. With ``DELAY_LQR_REQUIRE_ROS=1`` a missing rclpy raises instead of skipping.
+
+    """
+    if REQUIRE_ROS:
+        return importlib.import_module('rclpy')
+    return pytest.importorskip('rclpy')
+
+
+def _subprocess_env():
+    env = dict(os.environ)
+    # The ROS wheels re-exec Python once and mark it with this variable; a child started with
+    # another interpreter must do its own re-exec, so it must not inherit the mark.
+    env.pop('_ROS_WHEELS_BOOTSTRAP_COMPLETE', None)
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env['ROS_DOMAIN_ID'] = ROS_DOMAIN_ID
+    return env
+
+
+@pytest.fixture
+def subprocess_env():
+    """
+    Give the environment for a child process (a node, the CLI, another interpreter).
+
+    Returns
+    -------
+    dict
+        A fresh copy of ``os.environ`` with the loopback discovery range and this run's domain
+        id, without the ROS wheels' re-exec mark. Safe to modify.
+
+    """
+    return _subprocess_env()
+
+
+@pytest.fixture(scope='session')
+def ros_context():
+    """
+    Provide a dedicated, initialised rclpy context shared by the session's ROS tests.
+
+    Yields
+    ------
+    rclpy.context.Context
+        Pass it as ``context=`` to nodes and executors; destroy them before the session ends.
+        Shut down after the last test.
+
+    """
+    rclpy = require_rclpy()
+    from rclpy.context import Context
+
+    context = Context()
+    rclpy.init(context=context)
+    try:
+        yield context
+    finally:
+        context.try_shutdown()
