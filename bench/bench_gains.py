@@ -27,6 +27,7 @@ def best_time(func, repeat):
 
 
 def main():
+    """Print the gain synthesis table."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--repeat', type=int, default=7)
     args = parser.parse_args()

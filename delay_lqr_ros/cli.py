@@ -1,26 +1,27 @@
-"""The ``delay-lqr`` command: gains, margins and episodes of the paper's set-up.
+"""The ``delay-lqr`` command: gains, margins, episodes and the paper's results.
 
 Every subcommand starts from the paper's set-up (or ``--config FILE``) and
 takes the same building and ground-motion options.  ``--json`` prints
-machine-readable output in SI units; the text output prints cm and cm/s^2
-like the paper's Table 1.
+machine-readable output in SI units, except peaks, which keep the units of the
+paper's Table 1 named in their keys (``drift_cm``, ``accel_cm_s2``,
+``force_N``); the text output prints cm and cm/s^2 like Table 1.  ``table``,
+``sweep``, ``history`` and ``map`` reproduce Table 1 and Figures 3-5 of the
+paper (see :mod:`delay_lqr_ros.experiments`).
 """
 
 import argparse
+import csv
 import json
 import math
-import os
 import sys
 
 import numpy as np
 
+from . import experiments
 from .core.config import load_setup
-from .core.ground_motion import episode_ground
 from .core.lqr import design_gain, METHODS, weight_matrix
-from .core.simulation import simulate
 from .core.stability import delay_margin
-
-ENGINES = ('core', 'ros')
+from .experiments import ENGINES, episode_peaks
 
 
 class CliError(Exception):
@@ -54,6 +55,26 @@ def _positive(text):
     if not (math.isfinite(value) and value > 0):
         raise argparse.ArgumentTypeError(f'expected a finite number > 0, got {text}')
     return value
+
+
+def _count(text):
+    """Parse a whole number >= 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'expected a whole number, got {text!r}') from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f'expected a whole number >= 1, got {value}')
+    return value
+
+
+def _plot_path(text):
+    """Parse the name of a picture to write (.png or .svg)."""
+    from .plots import check_plot_path, PlotError
+    try:
+        return check_plot_path(text)
+    except PlotError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def _common_options():
@@ -104,7 +125,63 @@ def build_parser():
                          help='the four ROS 2 nodes in one process through the episode')
     _episode_options(run)
     run.set_defaults(handler=_run)
+    _paper_commands(sub, common)
     return parser
+
+
+def _paper_commands(sub, common):
+    """Add the subcommands that reproduce the paper's table and figures."""
+    table = sub.add_parser('table', parents=[common],
+                           help="Table 1: peak responses of the paper's controllers, beside "
+                                "the paper's values")
+    table.add_argument('--engine', choices=ENGINES, default='ros',
+                       help='ros: the four nodes (default); core: the reference simulation')
+    table.add_argument('--csv', metavar='FILE', help='also write the table as CSV')
+    table.set_defaults(handler=_table)
+
+    sweep = sub.add_parser('sweep', parents=[common],
+                           help='peaks against the actual delay (Figures 3 and 4)')
+    sweep.add_argument('--design', choices=('fixed', 'matched'), default='fixed',
+                       help='fixed: one controller for --design-delay (Figure 3, default); '
+                            'matched: each designed for its actual delay (Figure 4)')
+    sweep.add_argument('--design-delay', type=_seconds, metavar='S',
+                       help='delay the fixed design compensates, s (default 0)')
+    sweep.add_argument('--from', dest='start', type=_seconds, metavar='S',
+                       help='first delay, s (default 0)')
+    sweep.add_argument('--to', dest='stop', type=_seconds, metavar='S',
+                       help='last delay, s (default 0.01 fixed, 0.4 matched)')
+    sweep.add_argument('--count', type=_count, metavar='N',
+                       help='number of delays (default 101 fixed, 201 matched)')
+    sweep.add_argument('--fractional', type=_seconds, default=0.0, metavar='S',
+                       help='mbar: subtract S from every delay (0.001: lambda = l T - 0.001 s)')
+    sweep.add_argument('--plot', type=_plot_path, metavar='FILE.png|svg')
+    sweep.add_argument('--csv', metavar='FILE')
+    sweep.set_defaults(handler=_sweep)
+
+    history = sub.add_parser('history', parents=[common],
+                             help='Figure 5: time histories of story 3 and the control force')
+    history.add_argument('--delay', type=_seconds, default=0.2, metavar='S',
+                         help='design = actual delay of the compensated controller, s '
+                              '(default 0.2)')
+    history.add_argument('--dlqr', choices=('tuned', 'plain'), default='tuned',
+                         help="DLQR curve: R scaled to the compensated run's peak force, as in "
+                              "the paper (tuned, default), or the set-up's R (plain)")
+    history.add_argument('--plot', type=_plot_path, metavar='FILE.png|svg')
+    history.add_argument('--csv', metavar='FILE')
+    history.set_defaults(handler=_history)
+
+    stability = sub.add_parser('map', parents=[common],
+                               help='stability map: spectral radius over design x actual '
+                                    'delay, with the delay margins')
+    stability.add_argument('--design-delays', type=float, nargs=3,
+                           default=experiments.MAP_DESIGN_DELAYS, metavar=('FROM', 'TO', 'N'),
+                           help='design delays, s (default 0 0.04 41)')
+    stability.add_argument('--actual-delays', type=float, nargs=3,
+                           default=experiments.MAP_ACTUAL_DELAYS, metavar=('FROM', 'TO', 'N'),
+                           help='actual delays, s (default 0 0.05 101)')
+    stability.add_argument('--plot', type=_plot_path, metavar='FILE.png|svg')
+    stability.add_argument('--csv', metavar='FILE')
+    stability.set_defaults(handler=_map)
 
 
 def _episode_options(parser):
@@ -194,34 +271,6 @@ def peak_table(peaks):
     return '\n'.join(rows)
 
 
-def episode_peaks(setup, control=True, method='predictor', engine='core'):
-    """Run one episode and return its peaks in SI units.
-
-    Parameters
-    ----------
-    setup : core.config.Setup
-    control : bool
-        False runs the uncontrolled building.
-    method : {'predictor', 'dare'}
-    engine : {'core', 'ros'}
-        The reference simulation, or the four ROS 2 nodes in one process.
-
-    Returns
-    -------
-    dict
-        As ``SimulationResult.peaks()``.
-    """
-    if engine == 'ros':
-        # Keep DDS discovery on this host unless the user chose otherwise.
-        os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-        from .harness import run_episode
-        return run_episode(setup, control=control).peaks
-    ground = episode_ground(setup.record, setup.pga_g, setup.duration, setup.sample_period)
-    design = _design(setup, method) if control else None
-    return simulate(setup.building, setup.sample_period, ground, design, setup.delay,
-                    setup.force_limit).peaks()
-
-
 def _simulate(args, setup):
     peaks = peaks_json(episode_peaks(setup, not args.no_control, args.method, args.engine))
     return peaks if args.json else peak_table(peaks)
@@ -230,6 +279,211 @@ def _simulate(args, setup):
 def _run(args, setup):
     peaks = peaks_json(episode_peaks(setup, not args.no_control, args.method, 'ros'))
     return peaks if args.json else peak_table(peaks)
+
+
+def _deviation(ours, paper):
+    """Return (ours - paper) / paper in percent, or None without a paper value."""
+    return None if paper is None else 100.0 * (ours - paper) / paper
+
+
+def _table_json(rows):
+    result = []
+    for row in rows:
+        result.append({
+            'case': row.case, 'design_delay_s': row.design_delay, 'delay_s': row.delay,
+            'r': None if row.r is None else np.asarray(row.r).tolist(),
+            'peaks': peaks_json(row.peaks), 'paper': row.paper})
+    return result
+
+
+def _table_csv_rows(table):
+    header = ['case', 'design_delay_s', 'delay_s', 'story', 'drift_cm', 'paper_drift_cm',
+              'drift_dev_pct', 'accel_cm_s2', 'paper_accel_cm_s2', 'accel_dev_pct', 'force_N',
+              'paper_force_N', 'force_dev_pct', 'stable']
+    rows = []
+    for row in table:
+        ours, paper = row['peaks'], row['paper']
+        force_dev = _deviation(ours['force_N'], paper['force_N'])
+        for i, (x, a) in enumerate(zip(ours['drift_cm'], ours['accel_cm_s2'])):
+            px, pa = paper['drift_cm'][i], paper['accel_cm_s2'][i]
+            rows.append([row['case'], row['design_delay_s'], row['delay_s'], i + 1,
+                         x, px, _deviation(x, px), a, pa, _deviation(a, pa), ours['force_N'],
+                         paper['force_N'], force_dev, ours['stable']])
+    return header, rows
+
+
+def _number(value, spec):
+    """Format a number, or '-' in the same width for a missing one."""
+    return format(value, spec) if value is not None else '-'.rjust(len(format(0.0, spec)))
+
+
+def _table_text(table):
+    lines = ["Table 1: peak responses, ours beside the paper's (dev = ours / paper - 1)",
+             f'{"case":15s} {"design":>6s} {"delay":>6s} {"story":>5s}  {"drift [cm]":^22s}  '
+             f'{"accel [cm/s^2]":^22s}  {"force [N]":^22s}',
+             f'{"":15s} {"[s]":>6s} {"[s]":>6s} {"":5s}  ' + '  '.join(
+                 [f'{"ours":>7s} {"paper":>6s} {"dev":>7s}'] * 3)]
+    for row in table:
+        ours, paper = row['peaks'], row['paper']
+        for i, (x, a) in enumerate(zip(ours['drift_cm'], ours['accel_cm_s2'])):
+            px, pa = paper['drift_cm'][i], paper['accel_cm_s2'][i]
+            head = (f'{row["case"]:15s} {_number(row["design_delay_s"], "6.3f")} '
+                    f'{row["delay_s"]:6.3f}' if i == 0 else f'{"":29s}')
+            cells = [f'{x:7.3f} {px:6.2f} {_number(_deviation(x, px), "+6.1f")}%',
+                     f'{a:7.1f} {pa:6.0f} {_number(_deviation(a, pa), "+6.1f")}%']
+            if i == 0 and ours['force_N']:
+                cells.append(f'{ours["force_N"]:7.0f} {_number(paper["force_N"], "6.0f")} '
+                             f'{_number(_deviation(ours["force_N"], paper["force_N"]), "+6.1f")}%')
+            lines.append(f'{head:29s} {i + 1:5d}  ' + '  '.join(cells))
+    star = table[-1]
+    if star['r'] is not None:
+        lines.append(f'{star["case"]}: R = {np.array2string(np.squeeze(star["r"]), precision=6)} '
+                     f'(peak force equal to that of {experiments.DLQR_STAR_TARGET})')
+    return '\n'.join(lines)
+
+
+def _write_csv(path, header, rows):
+    """Write a CSV file; an unwritable path is a CliError naming it."""
+    try:
+        with open(path, 'w', newline='') as stream:
+            writer = csv.writer(stream)
+            writer.writerow(header)
+            writer.writerows(['' if v is None else v for v in row] for row in rows)
+    except OSError as exc:
+        raise CliError(f'--csv {path}: cannot write the file ({exc.strerror})') from exc
+
+
+def _written(args, text):
+    """Append the names of the files written to a text output."""
+    names = [str(getattr(args, option)) for option in ('csv', 'plot')
+             if getattr(args, option, None)]
+    return '\n'.join([text] + [f'wrote {name}' for name in names])
+
+
+def _table(args, setup):
+    table = _table_json(experiments.table1(setup, args.engine, args.method))
+    if args.csv:
+        _write_csv(args.csv, *_table_csv_rows(table))
+    return table if args.json else _written(args, _table_text(table))
+
+
+def _progress_bar(args, total, what):
+    from tqdm import tqdm
+    return tqdm(total=total, desc=what, unit='step', file=sys.stderr, leave=False,
+                disable=args.json or not sys.stderr.isatty())
+
+
+def _sweep(args, setup):
+    matched = args.design == 'matched'
+    start, stop, count = experiments.MATCHED_SWEEP if matched else experiments.FIXED_SWEEP
+    delays = experiments.sweep_delays(
+        start if args.start is None else args.start, stop if args.stop is None else args.stop,
+        count if args.count is None else args.count, args.fractional, setup.sample_period,
+        what='--from/--to/--count/--fractional')
+    with _progress_bar(args, setup.n_samples + len(delays), 'sweep') as bar:
+        runs = experiments.delay_sweep(setup, delays, matched, args.method, bar.update)
+    rows = [{'delay_s': float(x), 'peaks': peaks_json(p)} for x, p in zip(delays, runs)]
+    if args.csv:
+        _write_csv(args.csv, *_sweep_csv_rows(rows))
+    if args.plot:
+        from .plots import plot_sweep
+        if matched:
+            extra = {'references': experiments.reference_peaks(setup, args.method),
+                     'title': 'compensated controllers, design delay = actual delay'}
+        else:
+            extra = {'margin': experiments.design_margin(setup, args.method),
+                     'title': f'controller designed for {setup.design_delay:g} s delay'}
+        _plot(plot_sweep, delays, runs, args.plot, matched, **extra)
+    return rows if args.json else _written(args, _sweep_text(rows))
+
+
+def _plot(draw, *arguments, **options):
+    """Draw a picture; a file that cannot be written is a CliError."""
+    from .plots import PlotError
+    try:
+        draw(*arguments, **options)
+    except PlotError as exc:
+        raise CliError(f'--plot {exc}') from exc
+
+
+def _story_columns(prefix, unit, count):
+    return [f'{prefix}_{i + 1}_{unit}' for i in range(count)]
+
+
+def _sweep_csv_rows(rows):
+    n = len(rows[0]['peaks']['drift_cm'])
+    header = (['delay_s'] + _story_columns('drift', 'cm', n)
+              + _story_columns('accel', 'cm_s2', n) + ['force_N', 'stable'])
+    return header, [[row['delay_s'], *row['peaks']['drift_cm'], *row['peaks']['accel_cm_s2'],
+                     row['peaks']['force_N'], row['peaks']['stable']] for row in rows]
+
+
+def _sweep_text(rows):
+    n = len(rows[0]['peaks']['drift_cm'])
+    lines = [f'{"delay [s]":>9s}  ' + ' '.join(f'{f"drift {i + 1}":>8s}' for i in range(n))
+             + '  ' + ' '.join(f'{f"accel {i + 1}":>9s}' for i in range(n))
+             + f'  {"force [N]":>10s}  stable',
+             f'{"":9s}  ' + ' '.join(f'{"[cm]":>8s}' for _ in range(n)) + '  '
+             + ' '.join(f'{"[cm/s^2]":>9s}' for _ in range(n))]
+    for row in rows:
+        peaks = row['peaks']
+        lines.append(f'{row["delay_s"]:9.4f}  ' + ' '.join(f'{v:8.3f}' for v in peaks['drift_cm'])
+                     + '  ' + ' '.join(f'{v:9.1f}' for v in peaks['accel_cm_s2'])
+                     + f'  {peaks["force_N"]:10.0f}  {"yes" if peaks["stable"] else "no"}')
+    return '\n'.join(lines)
+
+
+def _history(args, setup):
+    runs = experiments.time_histories(setup, args.delay, args.dlqr == 'tuned', args.method)
+    story = min(3, setup.building.n)
+    if args.csv:
+        header, columns = ['time_s'], [runs[0][2].time]
+        for name, _, run in runs:
+            header += [f'{name}_drift_{story}_cm', f'{name}_accel_{story}_cm_s2']
+            header += [f'{name}_force_{j + 1}_N' for j in range(setup.building.r)]
+            columns += [100 * run.drift[:, story - 1], 100 * run.accel[:, story - 1],
+                        *run.command.T]
+        _write_csv(args.csv, header, np.column_stack(columns).tolist())
+    if args.plot:
+        from .plots import plot_histories
+        _plot(plot_histories, runs, args.plot, story=story)
+    summary = [{'case': name, 'label': label, 'peaks': peaks_json(run.peaks())}
+               for name, label, run in runs]
+    if args.json:
+        return summary
+    lines = [f'{"case":52s} {f"drift {story} [cm]":>12s} {f"accel {story} [cm/s^2]":>16s} '
+             f'{"force [N]":>10s}']
+    for row in summary:
+        peaks = row['peaks']
+        lines.append(f'{row["label"]:52s} {peaks["drift_cm"][story - 1]:12.3f} '
+                     f'{peaks["accel_cm_s2"][story - 1]:16.1f} {peaks["force_N"]:10.0f}')
+    return _written(args, '\n'.join(lines))
+
+
+def _map(args, setup):
+    designs = experiments.sweep_delays(*args.design_delays, what='--design-delays')
+    actuals = experiments.sweep_delays(*args.actual_delays, what='--actual-delays')
+    radius, margin = experiments.stability_map(setup, designs, actuals, args.method)
+    if args.csv:
+        _write_csv(args.csv, ['design_delay_s', 'actual_delay_s', 'spectral_radius',
+                              'margin_s'],
+                   [[d, x, radius[i, j], margin[i]] for i, d in enumerate(designs)
+                    for j, x in enumerate(actuals)])
+    if args.plot:
+        from .plots import plot_stability_map
+        _plot(plot_stability_map, designs, actuals, radius, margin, args.plot,
+              title='closed-loop stability: design delay x actual delay')
+    if args.json:
+        return {'design_delays_s': designs.tolist(), 'actual_delays_s': actuals.tolist(),
+                'spectral_radius': radius.tolist(),
+                'margin_s': [m if math.isfinite(m) else None for m in margin]}
+    lines = [f'{"design [s]":>10s}  {"margin [s]":>10s}  lowest .. highest stable actual delay '
+             'of the grid [s]']
+    for d, m, rho in zip(designs, margin, radius):
+        stable = actuals[rho < 1.0]
+        where = f'{stable.min():.4f} .. {stable.max():.4f}' if stable.size else 'none'
+        lines.append(f'{d:10.4f}  {m:10.6f}  {where}')
+    return _written(args, '\n'.join(lines))
 
 
 def main(argv=None):

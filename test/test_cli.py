@@ -74,9 +74,9 @@ def test_user_building_and_record(capsys, tmp_path):
         f'{0.01 * i:.2f},{np.sin(0.3 * i):.6f}\n' for i in range(200)))
     config = tmp_path / 'one.yaml'
     config.write_text(
-        "/**:\n  ros__parameters:\n    sample_period: 0.002\n    masses: [1000.0]\n"
-        "    stiffnesses: [1.0e6]\n    dampings: [100.0]\n    actuator_stories: [1]\n"
-        "controller:\n  ros__parameters:\n    q: [1.0e5, 1.0]\n    r: [1.0e-9]\n")
+        '/**:\n  ros__parameters:\n    sample_period: 0.002\n    masses: [1000.0]\n'
+        '    stiffnesses: [1.0e6]\n    dampings: [100.0]\n    actuator_stories: [1]\n'
+        'controller:\n  ros__parameters:\n    q: [1.0e5, 1.0]\n    r: [1.0e-9]\n')
     result = run_json(capsys, 'simulate', '--config', str(config), '--record', str(record),
                       '--duration', '1', '--pga', '0.1')
     assert len(result['drift_cm']) == 1

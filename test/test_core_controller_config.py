@@ -46,11 +46,11 @@ def test_default_setup_is_the_paper():
 def test_setup_from_a_users_file(tmp_path):
     path = tmp_path / 'two.yaml'
     path.write_text(
-        "/**:\n  ros__parameters:\n    sample_period: 0.005\n    masses: [2000.0, 1000.0]\n"
-        "    stiffnesses: [1.0e6, 5.0e5]\n    dampings: [100.0, 50.0]\n"
-        "    actuator_stories: [2]\ncontroller:\n  ros__parameters:\n"
-        "    q: [1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1]\n    r: [1.0e-8]\n"
-        "    design_delay: 0.05\ndelay:\n  ros__parameters:\n    delay: 0.05\n")
+        '/**:\n  ros__parameters:\n    sample_period: 0.005\n    masses: [2000.0, 1000.0]\n'
+        '    stiffnesses: [1.0e6, 5.0e5]\n    dampings: [100.0, 50.0]\n'
+        '    actuator_stories: [2]\ncontroller:\n  ros__parameters:\n'
+        '    q: [1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1]\n    r: [1.0e-8]\n'
+        '    design_delay: 0.05\ndelay:\n  ros__parameters:\n    delay: 0.05\n')
     setup = load_setup(path)
     assert setup.building.masses == (2000.0, 1000.0)
     np.testing.assert_array_equal(setup.q, np.eye(4))
@@ -63,8 +63,8 @@ def test_setup_from_a_users_file(tmp_path):
     ('- 1\n- 2\n', 'expected a ROS 2 parameters file'),
     ('plant:\n  ros__parameters: 3\n', "section 'plant' must hold a ros__parameters mapping"),
     ('/**:\n  ros__parameters:\n    masses: [1.0]\n', 'missing parameters'),
-    ("/**:\n  ros__parameters:\n    masses: [1.0]\n    stiffnesses: [1.0]\n"
-     "    dampings: [0.0]\n    actuator_stories: [1]\n    q: [1, 1, 1]\n    r: [1]\n",
+    ('/**:\n  ros__parameters:\n    masses: [1.0]\n    stiffnesses: [1.0]\n'
+     '    dampings: [0.0]\n    actuator_stories: [1]\n    q: [1, 1, 1]\n    r: [1]\n',
      'q: expected 2 diagonal entries'),
 ])
 def test_bad_setup_files(tmp_path, text, message):

@@ -63,7 +63,7 @@ def test_predictor_equals_augmented_dare(setup, periods, mbar, two_actuators):
 
 
 def test_whole_period_predictor_is_dlqr_on_the_predicted_state(setup):
-    """m = 0: L1 = K0 F^l and L_{j+2} = K0 F^(l-1-j) G (design.md, closed form)."""
+    """With mbar = 0, L1 = K0 F^l and L_{j+2} = K0 F^(l-1-j) G (design.md, closed form)."""
     a, b, _ = setup.building.state_space()
     f, g, _ = discretize(a, b, setup.sample_period)
     k0, _ = dlqr(f, g, setup.q, setup.r)
@@ -78,7 +78,7 @@ def test_whole_period_predictor_is_dlqr_on_the_predicted_state(setup):
 
 
 def test_augmented_form_corner_l1_fractional(setup):
-    """l = 1, mbar != 0: U(k) enters G_bar directly (eq. 19 with U(k-l+1) = U(k))."""
+    """With l = 1 and mbar != 0, U(k) enters G_bar directly (eq. 19, U(k-l+1) = U(k))."""
     a, b, _ = setup.building.state_space()
     f, ga, gb = discretize(a, b, 0.002, 0.0005)
     f_bar, g_bar = augmented_system(f, ga, gb, 1)
@@ -127,7 +127,7 @@ def test_unstabilizable_system_is_refused():
 
 
 def test_unknown_method_is_refused(setup):
-    with pytest.raises(WeightError, match="method: expected one of"):
+    with pytest.raises(WeightError, match='method: expected one of'):
         a, b, _ = setup.building.state_space()
         f, ga, gb = discretize(a, b, 0.002)
         delayed_lqr_gain(f, ga, gb, 1, setup.q, setup.r, method='magic')

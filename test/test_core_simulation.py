@@ -66,7 +66,7 @@ def test_uncontrolled_equals_newmark(setup, ground):
 
 
 def fine_step_closed_loop(setup, ground, design, delay, substeps=10):
-    """The closed loop with the plant stepped at T/10 and the force switched on that grid."""
+    """Run the closed loop with the plant stepped at T/10 and the force switched on that grid."""
     building, T = setup.building, setup.sample_period
     a, b, e = building.state_space()
     n, r = 2 * building.n, building.r

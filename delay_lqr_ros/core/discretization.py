@@ -145,8 +145,25 @@ class SampleIntegrator:
             raise DelayError(f'sample period must be > 0 s, got {sample_period!r}')
         self._segments = {}
 
-    def _segment(self, duration_ns):
-        """Return F(h), G(h), and the ground weights for a segment of h ns."""
+    def segment(self, duration_ns):
+        """Return the transition of a segment of constant force.
+
+        Parameters
+        ----------
+        duration_ns : int
+            Length h of the segment [ns].
+
+        Returns
+        -------
+        F : ndarray, shape (N, N)
+            e^{A h}.
+        G : ndarray, shape (N, r)
+            Weight of the force [N].
+        w_ground : ndarray, shape (N,)
+            Weight of the ground acceleration [m/s^2] at the start of the segment.
+        w_slope : ndarray, shape (N,)
+            Weight of its slope [m/s^3].
+        """
         cached = self._segments.get(duration_ns)
         if cached is None:
             n, r = self._b.shape
@@ -188,7 +205,7 @@ class SampleIntegrator:
         for duration_ns, force in segments:
             if duration_ns == 0:
                 continue
-            f, g, w_ground, w_slope = self._segment(duration_ns)
+            f, g, w_ground, w_slope = self.segment(duration_ns)
             ground = g0 + slope * (start_ns / NS_PER_S)
             z = f @ z + g @ force + w_ground * ground + w_slope * slope
             start_ns += duration_ns

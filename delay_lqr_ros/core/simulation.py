@@ -19,9 +19,36 @@ real building has failed long before)."""
 
 
 def is_diverged(z, limit=DIVERGENCE_DRIFT):
-    """Return True if a state is non-finite or a drift exceeds ``limit`` [m]."""
-    n = z.shape[0] // 2
-    return not np.all(np.isfinite(z)) or bool(np.max(np.abs(z[:n])) > limit)
+    """Return True if a state is non-finite or a drift exceeds ``limit`` [m].
+
+    ``z`` is one state, shape (2n,), or a batch of states, shape (C, 2n); a
+    batch gives a bool array of shape (C,).
+    """
+    z = np.asarray(z)
+    n = z.shape[-1] // 2
+    diverged = ~np.all(np.isfinite(z), axis=-1) | (np.max(np.abs(z[..., :n]), axis=-1) > limit)
+    return diverged if diverged.ndim else bool(diverged)
+
+
+def force_schedule(actual_delay, sample_period):
+    """Return how delayed commands reach the structure within each sample.
+
+    Parameters
+    ----------
+    actual_delay : float
+        Delay lambda = l T - mbar [s].
+    sample_period : float
+        T [s].
+
+    Returns
+    -------
+    l : int
+        U(k-l) acts from kT on.
+    mbar_ns : int
+        U(k-l+1) takes over for the last mbar_ns ns of the sample (0: never).
+    """
+    lag, _ = decompose_delay(actual_delay, sample_period)
+    return lag, lag * seconds_to_ns(sample_period) - seconds_to_ns(actual_delay)
 
 
 def saturate(force, force_limit):
@@ -111,8 +138,7 @@ def simulate(building, sample_period, ground, design=None, actual_delay=0.0, for
     ca, da = building.absolute_acceleration_output()
     integrator = SampleIntegrator(a, b, e, sample_period)
     n, r = building.n, building.r
-    lag, _ = decompose_delay(actual_delay, sample_period)
-    mbar_ns = lag * integrator.period_ns - seconds_to_ns(actual_delay)
+    lag, mbar_ns = force_schedule(actual_delay, sample_period)
     law = None if design is None else DelayCompensatedLaw(design, 2 * n, r)
     zero = np.zeros(r)
 

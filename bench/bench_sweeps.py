@@ -1,0 +1,82 @@
+"""Sweep wall time: the batched core (simulate_many) against a loop of simulate calls.
+
+Prints, for the sweeps of the paper's Figure 3 (no-delay design, 101 actual
+delays 0..0.01 s) and Figure 4 (design = actual, 201 delays 0..0.4 s), the wall
+time of the batched sweep (gains included, best of --repeat) and of a loop of
+core.simulation.simulate over the same cases (same gains, one run each), the
+speed-up, the cases per second and the largest relative difference between
+the two sets of peaks.  Both run with single-threaded BLAS, as the batched
+sweep does.
+
+    python bench/bench_sweeps.py [--repeat N] [--loop-every K]
+
+--loop-every K times the loop on every K-th case only and scales its time up
+(a quick run; the difference column then covers those cases).
+"""
+
+import argparse
+import time
+
+import numpy as np
+
+from delay_lqr_ros import experiments
+from delay_lqr_ros.core.batch import blas_single_threaded, design_gains
+from delay_lqr_ros.core.config import load_setup
+from delay_lqr_ros.core.ground_motion import episode_ground
+from delay_lqr_ros.core.simulation import simulate
+
+
+def best_time(func, repeat):
+    """Return the fastest of ``repeat`` runs [s] and the last result."""
+    best = float('inf')
+    for _ in range(repeat):
+        start = time.perf_counter()
+        result = func()
+        best = min(best, time.perf_counter() - start)
+    return best, result
+
+
+def largest_difference(batched, single):
+    """Return the largest relative difference of two peak summaries."""
+    worst = 0.0
+    for key in ('drift_m', 'accel_m_s2', 'force_N'):
+        a, b = np.atleast_1d(batched[key]), np.atleast_1d(single[key])
+        scale = np.where(b == 0, 1.0, np.abs(b))
+        worst = max(worst, float(np.max(np.abs(a - b) / scale)))
+    return worst
+
+
+def main():
+    """Time both sweeps both ways and print the table."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--repeat', type=int, default=3)
+    parser.add_argument('--loop-every', type=int, default=1, metavar='K')
+    args = parser.parse_args()
+    setup = load_setup()
+    ground = episode_ground(setup.record, setup.pga_g, setup.duration, setup.sample_period)
+    print(f'{"sweep":26s} {"cases":>5s} {"samples":>7s} {"batched [s]":>11s} '
+          f'{"loop [s]":>9s} {"speed-up":>8s} {"batched cases/s":>15s} '
+          f'{"loop cases/s":>12s} {"max rel diff":>12s}')
+    for name, grid, matched in (('Figure 3 (fixed design)', experiments.FIXED_SWEEP, False),
+                                ('Figure 4 (matched design)', experiments.MATCHED_SWEEP, True)):
+        delays = experiments.sweep_delays(*grid)
+        t_batch, batched = best_time(
+            lambda: experiments.delay_sweep(setup, delays, matched), args.repeat)
+        picked = range(0, len(delays), args.loop_every)
+        start = time.perf_counter()
+        with blas_single_threaded():
+            design_delays = [delays[i] for i in picked] if matched else [0.0]
+            designs = design_gains(setup.building, setup.sample_period, setup.q, setup.r,
+                                   design_delays)
+            single = [simulate(setup.building, setup.sample_period, ground,
+                               designs[j] if matched else designs[0], delays[i]).peaks()
+                      for j, i in enumerate(picked)]
+        t_loop = (time.perf_counter() - start) * len(delays) / len(picked)
+        diff = max(largest_difference(batched[i], s) for i, s in zip(picked, single))
+        print(f'{name:26s} {len(delays):5d} {setup.n_samples:7d} {t_batch:11.2f} '
+              f'{t_loop:9.1f} {t_loop / t_batch:7.0f}x {len(delays) / t_batch:15.0f} '
+              f'{len(delays) / t_loop:12.1f} {diff:12.1e}')
+
+
+if __name__ == '__main__':
+    main()

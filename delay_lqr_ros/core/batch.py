@@ -1,0 +1,305 @@
+"""Many closed-loop runs at once: the delay sweeps behind the paper's figures.
+
+:func:`simulate_many` advances every (design, actual delay) case together:
+one Python loop over the samples, numpy batched over the cases.  Gains and
+command histories are padded to the longest delay, and every case carries
+its own segment matrices (one segment per sample for a whole-period delay,
+two when a fractional delay switches the force within the sample).  It uses
+the reference simulation's integrator, force schedule, saturation,
+divergence test and peak summary, so its peaks equal those of
+:func:`simulation.simulate` to round-off.
+
+The stability checks (one eigenvalue problem of size 2n + l r per case)
+and the gains dominate long sweeps.  Everything here runs with BLAS limited
+to one thread (threadpoolctl): for matrices this small, OpenBLAS's threads
+only cost, and on a busy two-core machine they make an eigenvalue problem or
+a gain synthesis 7 to 90 times slower.
+"""
+
+import numpy as np
+from threadpoolctl import threadpool_limits
+
+from .discretization import NS_PER_S, SampleIntegrator
+from .lqr import design_gain
+from .simulation import force_schedule, is_diverged, peaks, saturate
+from .stability import delay_margin, spectral_radius
+
+_PROGRESS_EVERY = 100
+
+
+class BatchError(ValueError):
+    """Cases that cannot be run together."""
+
+
+def blas_single_threaded():
+    """Return a context in which BLAS and LAPACK run on one thread.
+
+    The matrices of a sweep are small (at most 2n + l r = 206 for the paper's
+    longest delay); threads only add overhead.
+    """
+    return threadpool_limits(limits=1, user_api='blas')
+
+
+def design_gains(building, sample_period, q, r, design_delays, method='predictor'):
+    """Return a delay-compensated design for each design delay.
+
+    Parameters
+    ----------
+    building : ShearBuilding
+    sample_period : float
+        T [s].
+    q : array_like, shape (2n, 2n)
+    r : array_like, shape (r, r)
+    design_delays : sequence of float, length C
+        Delays [s] the designs compensate.
+    method : {'predictor', 'dare'}
+
+    Returns
+    -------
+    list of lqr.Design, length C
+        As :func:`lqr.design_gain` for each delay.
+    """
+    with blas_single_threaded():
+        return [design_gain(building, sample_period, q, r, d, method) for d in design_delays]
+
+
+def spectral_radii(building, sample_period, designs, delays):
+    """Return the closed-loop spectral radius of each (design, actual delay) case.
+
+    Parameters
+    ----------
+    building : ShearBuilding
+    sample_period : float
+        T [s].
+    designs : sequence of lqr.Design, length C
+    delays : sequence of float, length C
+        Actual delays [s].
+
+    Returns
+    -------
+    ndarray, shape (C,)
+        As :func:`stability.spectral_radius` for each case.
+    """
+    designs, delays = _cases(designs, delays)
+    with blas_single_threaded():
+        return np.array([spectral_radius(building, sample_period, d, x)
+                         for d, x in zip(designs, delays)])
+
+
+def delay_margins(building, sample_period, designs):
+    """Return the delay margin of each design.
+
+    Parameters
+    ----------
+    building : ShearBuilding
+    sample_period : float
+        T [s].
+    designs : sequence of lqr.Design, length C
+
+    Returns
+    -------
+    ndarray, shape (C,)
+        As :func:`stability.delay_margin` for each design [s].
+    """
+    with blas_single_threaded():
+        return np.array([delay_margin(building, sample_period, d) for d in designs])
+
+
+def _cases(designs, delays):
+    designs = list(designs)
+    delays = [float(x) for x in delays]
+    if len(designs) != len(delays):
+        raise BatchError(f'designs and delays: expected one design per delay, got '
+                         f'{len(designs)} designs and {len(delays)} delays')
+    return designs, delays
+
+
+def _gains(designs, n_state, r, periods):
+    """Return the state gains (C, r, 2n) and the history gains padded to ``periods``.
+
+    The history gain (C, r, periods r) weighs [U(k-periods); ...; U(k-1)]; a
+    design with l < periods has zeros in front of its own L2..L_{l+1}.
+    """
+    state = np.zeros((len(designs), r, n_state))
+    history = np.zeros((len(designs), r, periods * r))
+    for c, design in enumerate(designs):
+        if design is None:
+            continue
+        expected = (r, n_state + design.l * r)
+        if design.gain.shape != expected:
+            raise BatchError(f'designs[{c}]: gain of shape {design.gain.shape}, expected '
+                             f'{expected} for l = {design.l}')
+        state[c] = design.gain[:, :n_state]
+        if design.l:
+            history[c, :, (periods - design.l) * r:] = design.gain[:, n_state:]
+    return state, history
+
+
+class _Segments:
+    """Per-case transition matrices of the two force segments of a sample.
+
+    A whole-period case integrates one segment of T and then an identity
+    (exactly the reference simulation's single step); a fractional case
+    integrates T - mbar with U(k-l), then mbar with U(k-l+1), from the sample
+    k = l - 1 on (before it both forces are zero and the simulation takes one
+    segment of T).
+    """
+
+    def __init__(self, integrator, lags, mbar_ns):
+        period_ns = integrator.period_ns
+        cases = len(lags)
+        whole = integrator.segment(period_ns)
+        n_state, r = whole[1].shape
+        self.fractional = bool(np.any(mbar_ns))
+        self.first = [np.empty((cases,) + np.shape(m)) for m in whole]
+        self.second = [np.zeros((cases,) + np.shape(m)) for m in whole]
+        self.second[0][:] = np.eye(n_state)
+        self.second_start = np.zeros(cases)
+        self._split = {}
+        for c in range(cases):
+            for block, value in zip(self.first, whole):
+                block[c] = value
+            if mbar_ns[c]:
+                head = period_ns - int(mbar_ns[c])
+                self._split[c] = (integrator.segment(head), integrator.segment(int(mbar_ns[c])),
+                                  head / NS_PER_S)
+        self.split_at = np.where(np.asarray(mbar_ns) > 0, np.maximum(np.asarray(lags) - 1, 0),
+                                 -1)
+        self.index = np.arange(cases)
+
+    def update(self, k):
+        """Switch the fractional cases whose force starts to change within sample k."""
+        for row in np.flatnonzero(self.split_at == k):
+            head, tail, start = self._split[int(self.index[row])]
+            for block, value in zip(self.first, head):
+                block[row] = value
+            for block, value in zip(self.second, tail):
+                block[row] = value
+            self.second_start[row] = start
+
+    def keep(self, rows):
+        """Drop every case but ``rows`` (a boolean mask)."""
+        self.first = [block[rows] for block in self.first]
+        self.second = [block[rows] for block in self.second]
+        self.second_start = self.second_start[rows]
+        self.split_at = self.split_at[rows]
+        self.index = self.index[rows]
+
+
+def _apply(segment, z, force, ground, slope):
+    """Advance a batch of states over one segment: F z + G f + w_g ground + w_s slope."""
+    f, g, w_ground, w_slope = segment
+    return ((f @ z[:, :, None])[:, :, 0] + (g @ force[:, :, None])[:, :, 0]
+            + w_ground * ground + w_slope * slope)
+
+
+def simulate_many(building, sample_period, ground, designs, delays, force_limit=0.0,
+                  progress=None):
+    """Simulate many (design, actual delay) cases under one ground motion.
+
+    Parameters
+    ----------
+    building : ShearBuilding
+    sample_period : float
+        T [s].
+    ground : array_like, shape (N + 1,)
+        Ground acceleration [m/s^2] at kT, k = 0..N.
+    designs : sequence of (lqr.Design or None), length C
+        Controller of each case; None runs the uncontrolled building.
+    delays : sequence of float, length C
+        Actual delay [s] of each case.
+    force_limit : float
+        Actuator force limit [N]; 0 means none.
+    progress : callable, optional
+        Called with a number of units of work just done; a run is N + C units
+        (one per sample, one per stability check).
+
+    Returns
+    -------
+    list of dict, length C
+        The peaks of each case, as ``simulate(...).peaks()``: ``drift_m``,
+        ``accel_m_s2`` (per story), ``force_N``, ``stable``.
+    """
+    designs, delays = _cases(designs, delays)
+    ground = np.asarray(ground, dtype=float)
+    n_samples = ground.size - 1
+    with blas_single_threaded():
+        maxima, recorded = _run(building, sample_period, ground, designs, delays, force_limit,
+                                progress)
+        rho = np.zeros(len(designs))
+        for c, (design, delay) in enumerate(zip(designs, delays)):
+            if design is not None:
+                rho[c] = spectral_radius(building, sample_period, design, delay)
+            if progress is not None:
+                progress(1)
+    results = []
+    for c, design in enumerate(designs):
+        rows = slice(c, c + 1 if recorded[c] else c)
+        stable = recorded[c] == n_samples and (design is None or rho[c] < 1.0)
+        results.append(peaks(*(m[rows] for m in maxima), stable))
+    return results
+
+
+def _run(building, sample_period, ground, designs, delays, force_limit, progress):
+    """Run the sample loop; return the peak |drift|, |accel|, |U| and the samples recorded.
+
+    The peaks have shapes (C, n), (C, n), (C, r); a case that diverges at
+    sample k has k samples recorded and leaves the batch.
+    """
+    n_samples = ground.size - 1
+    cases = len(designs)
+    a, b, e = building.state_space()
+    ca, da = building.absolute_acceleration_output()
+    integrator = SampleIntegrator(a, b, e, sample_period)
+    period_s = integrator.period_ns / NS_PER_S
+    n, r = building.n, building.r
+    schedule = [force_schedule(x, sample_period) for x in delays]
+    lags = np.array([lag for lag, _ in schedule], dtype=int)
+    # U(k) is kept at column pad + k; the zeros in front are the U(j < 0).
+    pad = max([1, *lags] + [d.l for d in designs if d is not None])
+    state_gain, history_gain = _gains(designs, 2 * n, r, pad)
+    segments = _Segments(integrator, lags, [m for _, m in schedule])
+    commands = np.zeros((cases, pad + n_samples + 1, r))
+    z = np.zeros((cases, 2 * n))
+    live = np.arange(cases)
+    maxima = [np.zeros((cases, n)), np.zeros((cases, n)), np.zeros((cases, r))]
+    working = [m.copy() for m in maxima]
+    recorded = np.full(cases, n_samples)
+    done = 0
+    for k in range(n_samples):
+        diverged = is_diverged(z)
+        if np.any(diverged):
+            recorded[live[diverged]] = k
+            for full, part in zip(maxima, working):
+                full[live[diverged]] = part[diverged]
+            keep = ~diverged
+            live, z, lags, commands = live[keep], z[keep], lags[keep], commands[keep]
+            state_gain, history_gain = state_gain[keep], history_gain[keep]
+            working = [part[keep] for part in working]
+            segments.keep(keep)
+            if not live.size:
+                break
+        segments.update(k)
+        np.maximum(working[0], np.abs(z[:, :n]), out=working[0])
+        window = commands[:, k:k + pad].reshape(live.size, pad * r)
+        u = -(state_gain @ z[:, :, None])[:, :, 0]
+        u -= (history_gain @ window[:, :, None])[:, :, 0]
+        commands[:, pad + k] = u
+        np.maximum(working[2], np.abs(u), out=working[2])
+        rows = np.arange(live.size)
+        first = saturate(commands[rows, pad + k - lags], force_limit)
+        np.maximum(working[1], np.abs(z @ ca.T + first @ da.T), out=working[1])
+        slope = (ground[k + 1] - ground[k]) / period_s
+        z = _apply(segments.first, z, first, ground[k], slope)
+        if segments.fractional:
+            second = saturate(commands[rows, pad + k - lags + 1], force_limit)
+            z = _apply(segments.second, z, second,
+                       (ground[k] + slope * segments.second_start)[:, None], slope)
+        if progress is not None and (k + 1) % _PROGRESS_EVERY == 0:
+            progress(_PROGRESS_EVERY)
+            done += _PROGRESS_EVERY
+    for full, part in zip(maxima, working):
+        full[live] = part
+    if progress is not None:
+        progress(n_samples - done)
+    return maxima, recorded

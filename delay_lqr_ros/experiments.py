@@ -1,0 +1,402 @@
+"""The paper's results, computed: Table 1, the delay sweeps, the time histories, a stability map.
+
+Every function starts from a :class:`core.config.Setup` (the paper's set-up
+by default) and returns plain data in SI units; the ``delay-lqr`` command
+formats it (:mod:`delay_lqr_ros.cli`) and draws it (:mod:`delay_lqr_ros.plots`).
+
+=====================  ==========================================  ====================
+paper                  here                                        ``delay-lqr``
+=====================  ==========================================  ====================
+Table 1                :func:`table1`                              ``table``
+Figure 3               :func:`delay_sweep` (fixed design)          ``sweep --design fixed``
+Figure 4               :func:`delay_sweep` (design = actual)       ``sweep --design matched``
+Figure 5               :func:`time_histories`                      ``history``
+(delay margins)        :func:`stability_map`                       ``map``
+=====================  ==========================================  ====================
+"""
+
+from dataclasses import dataclass
+import math
+import os
+
+import numpy as np
+from scipy.optimize import brentq
+
+from .core.batch import (blas_single_threaded, delay_margins, design_gains, simulate_many,
+                         spectral_radii)
+from .core.ground_motion import episode_ground
+from .core.lqr import design_gain
+from .core.simulation import simulate
+
+ENGINES = ('core', 'ros')
+
+# Table 1 of the paper ("Maximum response quantities (x: cm, x'': cm/s^2)"): peak interstory
+# drift [cm] and peak absolute floor acceleration [cm/s^2] of stories 1-3, and the peak
+# control force U [N] printed in the table's header.  Columns (2)-(3) no control, (4)-(5)
+# DLQR, (6)-(9) m = 0 with lambda = 0.16 and 0.2 s, (10)-(13) m = 0.001 s with lambda =
+# 0.159 and 0.199 s, (14)-(15) DLQR*.
+PAPER_TABLE1 = {
+    'no control': {'drift_cm': [1.37, 1.04, 0.61], 'accel_cm_s2': [323, 487, 599],
+                   'force_N': None},
+    'DLQR': {'drift_cm': [0.10, 0.37, 0.25], 'accel_cm_s2': [150, 192, 246],
+             'force_N': 3920},
+    'lambda 0.16 s': {'drift_cm': [0.49, 0.52, 0.30], 'accel_cm_s2': [164, 231, 297],
+                      'force_N': 4299},
+    'lambda 0.2 s': {'drift_cm': [0.51, 0.46, 0.28], 'accel_cm_s2': [362, 218, 278],
+                     'force_N': 3804},
+    'lambda 0.159 s': {'drift_cm': [0.49, 0.52, 0.31], 'accel_cm_s2': [166, 232, 300],
+                       'force_N': 4297},
+    'lambda 0.199 s': {'drift_cm': [0.51, 0.46, 0.28], 'accel_cm_s2': [366, 220, 279],
+                       'force_N': 3817},
+    'DLQR*': {'drift_cm': [0.10, 0.38, 0.26], 'accel_cm_s2': [143, 200, 257],
+              'force_N': 3804},
+}
+
+TABLE1_CASES = (
+    # (name, design delay [s] or None for no control, actual delay [s])
+    ('no control', None, 0.0),
+    ('DLQR', 0.0, 0.0),
+    ('lambda 0.16 s', 0.16, 0.16),
+    ('lambda 0.2 s', 0.2, 0.2),
+    ('lambda 0.159 s', 0.159, 0.159),
+    ('lambda 0.199 s', 0.199, 0.199),
+)
+DLQR_STAR = 'DLQR*'
+DLQR_STAR_TARGET = 'lambda 0.2 s'
+"""DLQR* has the peak force of this case (paper sect. 6: U = 3804 N, that of lambda = 0.2 s)."""
+
+FIXED_SWEEP = (0.0, 0.01, 101)
+"""Figure 3: actual delays [s] from, to, count (0 <= lambda <= 0.01 s)."""
+MATCHED_SWEEP = (0.0, 0.4, 201)
+"""Figure 4: delays [s] from, to, count (0 <= lambda <= 0.4 s, l = 0..200)."""
+MAP_DESIGN_DELAYS = (0.0, 0.04, 41)
+MAP_ACTUAL_DELAYS = (0.0, 0.05, 101)
+
+
+class ExperimentError(ValueError):
+    """An experiment that cannot be set up as asked."""
+
+
+def episode_peaks(setup, control=True, method='predictor', engine='core'):
+    """Run one episode and return its peaks in SI units.
+
+    Parameters
+    ----------
+    setup : core.config.Setup
+    control : bool
+        False runs the uncontrolled building.
+    method : {'predictor', 'dare'}
+        Gain synthesis of the core engine (the ROS controller node has its own).
+    engine : {'core', 'ros'}
+        The reference simulation, or the four ROS 2 nodes in one process.
+
+    Returns
+    -------
+    dict
+        As ``SimulationResult.peaks()``.
+    """
+    if engine not in ENGINES:
+        raise ExperimentError(f'engine: expected one of {ENGINES}, got {engine!r}')
+    if engine == 'ros':
+        # Keep DDS discovery on this host unless the user chose otherwise.
+        os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+        from .harness import run_episode
+        return run_episode(setup, control=control).peaks()
+    return _core_run(setup, control, method).peaks()
+
+
+def _ground(setup):
+    return episode_ground(setup.record, setup.pga_g, setup.duration, setup.sample_period)
+
+
+def _core_run(setup, control=True, method='predictor'):
+    design = (design_gain(setup.building, setup.sample_period, setup.q, setup.r,
+                          setup.design_delay, method) if control else None)
+    return simulate(setup.building, setup.sample_period, _ground(setup), design, setup.delay,
+                    setup.force_limit)
+
+
+def tune_r(setup, target_force, method='predictor', bracket_steps=40):
+    """Scale R so that the run of the set-up has a given peak force.
+
+    Solves force(R e^s) = target for s with Brent's method on the core
+    simulation.  The peak force is not monotonic in R (near the paper's R it
+    hardly changes), so the root taken is the first one met stepping s by 1
+    from 0 upwards if the force is too high, downwards if it is too low.
+
+    Parameters
+    ----------
+    setup : core.config.Setup
+        Building, weights, delays and ground motion of the run; R is the start.
+    target_force : float
+        Peak force [N] wanted.
+    method : {'predictor', 'dare'}
+    bracket_steps : int
+        Steps of a factor e tried each way to bracket the root.
+
+    Returns
+    -------
+    ndarray, shape (r, r)
+        The scaled R.
+    """
+    if not (math.isfinite(target_force) and target_force > 0):
+        raise ExperimentError(f'target force: expected a finite number > 0 N, got '
+                              f'{target_force!r}')
+    r0 = np.asarray(setup.r, dtype=float)
+    cache = {}
+
+    def excess(s):
+        if s not in cache:
+            run = _core_run(setup.with_changes(r=r0 * math.exp(s)), method=method)
+            cache[s] = run.peaks()['force_N'] - target_force
+        return cache[s]
+
+    with blas_single_threaded():
+        if excess(0.0) == 0.0:
+            return r0
+        step = 1.0 if excess(0.0) > 0 else -1.0
+        low = 0.0
+        for _ in range(bracket_steps):
+            high = low + step
+            if (excess(high) > 0) != (excess(low) > 0):
+                root = brentq(excess, min(low, high), max(low, high), xtol=1e-13,
+                              rtol=4 * np.finfo(float).eps)
+                return r0 * math.exp(root)
+            low = high
+    raise ExperimentError(
+        f'R for a peak force of {target_force:g} N: the force stays '
+        f'{"above" if step > 0 else "below"} it for R from the given R to '
+        f'e^{step * bracket_steps:+g} times it')
+
+
+@dataclass(frozen=True)
+class TableRow:
+    """One column pair of Table 1: a controller, its run and the paper's numbers.
+
+    Attributes
+    ----------
+    case : str
+    design_delay : float or None
+        Delay the controller compensates [s]; None without control.
+    delay : float
+        Actual delay [s].
+    r : ndarray or None, shape (r, r)
+        Input weight of the controller.
+    peaks : dict
+        ``drift_m``, ``accel_m_s2`` (per story), ``force_N``, ``stable``.
+    paper : dict
+        The paper's ``drift_cm``, ``accel_cm_s2``, ``force_N`` (None where it
+        prints none).
+    """
+
+    case: str
+    design_delay: object
+    delay: float
+    r: object
+    peaks: dict
+    paper: dict
+
+
+def table1(setup, engine='core', method='predictor'):
+    """Compute Table 1 of the paper.
+
+    No control, DLQR (no delay), the compensated controllers for lambda =
+    0.16, 0.2, 0.159, 0.199 s (design delay = actual delay), and DLQR*: the
+    no-delay design with R scaled (:func:`tune_r`, on the core simulation)
+    so that its peak force equals that of the lambda = 0.2 s run.
+
+    Parameters
+    ----------
+    setup : core.config.Setup
+        Building, weights and ground motion; its delays are not used.
+    engine : {'core', 'ros'}
+        Runs every case through the reference simulation or the ROS 2 nodes.
+    method : {'predictor', 'dare'}
+
+    Returns
+    -------
+    list of TableRow
+        In the paper's column order.
+    """
+    rows = []
+    for case, design_delay, delay in TABLE1_CASES:
+        control = design_delay is not None
+        case_setup = setup.with_changes(design_delay=design_delay or 0.0, delay=delay)
+        rows.append(TableRow(case, design_delay, delay, setup.r if control else None,
+                             episode_peaks(case_setup, control, method, engine),
+                             PAPER_TABLE1[case]))
+    target = next(row for row in rows if row.case == DLQR_STAR_TARGET).peaks['force_N']
+    no_delay = setup.with_changes(design_delay=0.0, delay=0.0)
+    r_star = tune_r(no_delay, target, method)
+    rows.append(TableRow(DLQR_STAR, 0.0, 0.0, r_star,
+                         episode_peaks(no_delay.with_changes(r=r_star), True, method, engine),
+                         PAPER_TABLE1[DLQR_STAR]))
+    return rows
+
+
+def sweep_delays(start, stop, count, fractional=0.0, sample_period=None, what='sweep'):
+    """Return the delays of a sweep: ``count`` points from ``start`` to ``stop``, less mbar.
+
+    Parameters
+    ----------
+    start, stop : float
+        First and last delay [s] of the grid, 0 <= start <= stop.
+    count : int
+        Number of grid points, >= 1.
+    fractional : float
+        mbar [s] subtracted from every grid delay (e.g. 0.001: lambda = l T -
+        0.001 s on a grid of whole periods); delays that fall below 0 are left out.
+    sample_period : float, optional
+        T [s]; when given, ``fractional`` must lie in [0, T).
+    what : str
+        Name of the grid in error messages.
+
+    Returns
+    -------
+    ndarray, shape (M,)
+        Delays [s], M <= count.
+    """
+    if not (math.isfinite(start) and math.isfinite(stop) and 0 <= start <= stop):
+        raise ExperimentError(f'{what}: expected delays 0 <= from <= to, got from {start:g} s '
+                              f'to {stop:g} s')
+    if isinstance(count, bool) or not float(count).is_integer() or count < 1:
+        raise ExperimentError(f'{what}: expected a whole number of delays >= 1, got {count!r}')
+    upper = sample_period if sample_period is not None else math.inf
+    if not (math.isfinite(fractional) and 0 <= fractional < upper):
+        raise ExperimentError(f'{what}: expected a fractional delay 0 <= mbar < T = {upper:g} s, '
+                              f'got {fractional:g} s')
+    delays = np.linspace(start, stop, int(count)) - fractional
+    delays = delays[delays >= 0]
+    if not delays.size:
+        raise ExperimentError(f'{what}: every delay of {start:g}..{stop:g} s less mbar = '
+                              f'{fractional:g} s is negative')
+    return delays
+
+
+def delay_sweep(setup, delays, matched, method='predictor', progress=None):
+    """Peaks against the actual delay (Figures 3 and 4), batched through the core.
+
+    Parameters
+    ----------
+    setup : core.config.Setup
+    delays : sequence of float, length M
+        Actual delays [s].
+    matched : bool
+        True: each run's controller is designed for its actual delay (Figure
+        4); False: one controller designed for ``setup.design_delay`` (Figure 3).
+    method : {'predictor', 'dare'}
+    progress : callable, optional
+        See :func:`core.batch.simulate_many`.
+
+    Returns
+    -------
+    list of dict, length M
+        Peaks of each run, as ``SimulationResult.peaks()``.
+    """
+    building, period = setup.building, setup.sample_period
+    design_delays = list(delays) if matched else [setup.design_delay]
+    designs = design_gains(building, period, setup.q, setup.r, design_delays, method)
+    if not matched:
+        designs = designs * len(delays)
+    return simulate_many(building, period, _ground(setup), designs, delays, setup.force_limit,
+                         progress)
+
+
+def reference_peaks(setup, method='predictor'):
+    """Return the peaks of the uncontrolled building and of DLQR without delay.
+
+    The reference lines of Figure 4.
+
+    Parameters
+    ----------
+    setup : core.config.Setup
+    method : {'predictor', 'dare'}
+
+    Returns
+    -------
+    dict
+        ``'no control'`` and ``'DLQR'`` -> peaks dict.
+    """
+    design = design_gain(setup.building, setup.sample_period, setup.q, setup.r, 0.0, method)
+    runs = simulate_many(setup.building, setup.sample_period, _ground(setup), [None, design],
+                         [0.0, 0.0], setup.force_limit)
+    return dict(zip(('no control', 'DLQR'), runs))
+
+
+def time_histories(setup, delay=0.2, tuned=True, method='predictor'):
+    """Run Figure 5's cases: no control, DLQR without delay, the compensated controller.
+
+    As in the paper, the DLQR run's R is scaled by default so that its peak
+    force equals the compensated run's (DLQR*, :func:`tune_r`).
+
+    Parameters
+    ----------
+    setup : core.config.Setup
+    delay : float
+        Design delay = actual delay of the compensated controller [s].
+    tuned : bool
+        False keeps the set-up's R for DLQR.
+    method : {'predictor', 'dare'}
+
+    Returns
+    -------
+    list of (str, str, core.simulation.SimulationResult)
+        Name (``no_control``, ``dlqr``, ``compensated``), label and run.
+    """
+    compensated = _core_run(setup.with_changes(design_delay=delay, delay=delay),
+                            method=method)
+    no_delay = setup.with_changes(design_delay=0.0, delay=0.0)
+    label = 'DLQR, no delay'
+    if tuned:
+        r_star = tune_r(no_delay, compensated.peaks()['force_N'], method)
+        no_delay = no_delay.with_changes(r=r_star)
+        label = f'DLQR*, no delay (R = {np.array2string(np.squeeze(r_star), precision=4)})'
+    return [('no_control', 'no control', _core_run(setup, control=False)),
+            ('dlqr', label, _core_run(no_delay, method=method)),
+            ('compensated', f'compensated, lambda = {delay:g} s', compensated)]
+
+
+def design_margin(setup, method='predictor'):
+    """Return the delay margin [s] of the controller designed for ``setup.design_delay``.
+
+    Parameters
+    ----------
+    setup : core.config.Setup
+    method : {'predictor', 'dare'}
+
+    Returns
+    -------
+    float
+        As core.stability.delay_margin.
+    """
+    designs = design_gains(setup.building, setup.sample_period, setup.q, setup.r,
+                           [setup.design_delay], method)
+    return float(delay_margins(setup.building, setup.sample_period, designs)[0])
+
+
+def stability_map(setup, design_delays, actual_delays, method='predictor'):
+    """Spectral radius of the closed loop over design delay x actual delay, and the margins.
+
+    Parameters
+    ----------
+    setup : core.config.Setup
+    design_delays : sequence of float, length D
+        Delays [s] the controllers compensate.
+    actual_delays : sequence of float, length A
+        Actual delays [s].
+    method : {'predictor', 'dare'}
+
+    Returns
+    -------
+    radius : ndarray, shape (D, A)
+        Spectral radius (< 1: stable) of each design under each actual delay.
+    margin : ndarray, shape (D,)
+        Delay margin of each design [s] (core.stability.delay_margin; inf if
+        none within 1 s).
+    """
+    building, period = setup.building, setup.sample_period
+    designs = design_gains(building, period, setup.q, setup.r, design_delays, method)
+    pairs = [(d, x) for d in designs for x in actual_delays]
+    radius = spectral_radii(building, period, [d for d, _ in pairs], [x for _, x in pairs])
+    return (radius.reshape(len(designs), len(actual_delays)),
+            delay_margins(building, period, designs))

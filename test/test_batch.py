@@ -1,0 +1,130 @@
+"""Batched sweeps against one-by-one reference simulations."""
+
+import numpy as np
+import pytest
+
+from delay_lqr_ros.core.batch import (BatchError, blas_single_threaded, delay_margins,
+                                      design_gains, simulate_many, spectral_radii)
+from delay_lqr_ros.core.config import load_setup
+from delay_lqr_ros.core.ground_motion import episode_ground
+from delay_lqr_ros.core.lqr import design_gain
+from delay_lqr_ros.core.simulation import is_diverged, simulate
+from delay_lqr_ros.core.stability import delay_margin, spectral_radius
+
+T = 0.002
+
+
+@pytest.fixture(scope='module', autouse=True)
+def one_blas_thread():
+    # The reference runs too: threaded BLAS on these small matrices is slow on a busy machine.
+    with blas_single_threaded():
+        yield
+
+
+@pytest.fixture(scope='module')
+def setup():
+    return load_setup()
+
+
+@pytest.fixture(scope='module')
+def ground(setup):
+    return episode_ground(setup.record, setup.pga_g, setup.duration, T)
+
+
+@pytest.fixture(scope='module')
+def design(setup):
+    def make(delay):
+        return design_gain(setup.building, T, setup.q, setup.r, delay)
+    return make
+
+
+def assert_same_peaks(batched, single, rtol=1e-9):
+    assert batched['stable'] == single['stable']
+    for key in ('drift_m', 'accel_m_s2'):
+        assert len(batched[key]) == len(single[key])
+        np.testing.assert_allclose(batched[key], single[key], rtol=rtol, atol=0)
+    assert batched['force_N'] == pytest.approx(single['force_N'], rel=rtol, abs=0)
+
+
+@pytest.mark.parametrize('force_limit', [0.0, 3000.0])
+def test_batched_peaks_equal_single_runs(setup, ground, design, force_limit):
+    d0 = design(0.0)
+    cases = [
+        (None, 0.0),                 # uncontrolled
+        (None, 0.013),               # uncontrolled: the delay changes nothing
+        (d0, 0.0),                   # DLQR
+        (d0, 0.003),                 # whole-period design, fractional actual delay (2T - 1 ms)
+        (d0, 0.0005),                # actual delay below one period (l = 1, mbar = 1.5 ms)
+        (d0, 0.0045),                # beyond the margin: diverges
+        (design(0.02), 0.0195),      # fractional actual delay against a whole-period design
+        (design(0.0011), 0.0011),    # fractional design = actual
+        (design(0.199), 0.199),      # the paper's mbar = 1 ms case, l = 100
+        (design(0.2), 0.2),          # the longest design in the batch sets the padding
+        (design(0.16), 0.15),        # mismatched long delay: unstable
+    ]
+    batched = simulate_many(setup.building, T, ground, [c[0] for c in cases],
+                            [c[1] for c in cases], force_limit)
+    for (d, delay), peaks in zip(cases, batched):
+        single = simulate(setup.building, T, ground, d, delay, force_limit).peaks()
+        assert_same_peaks(peaks, single)
+    stable = [p['stable'] for p in batched]
+    assert not stable[5] and not stable[10] and all(stable[:5])
+
+
+def test_divergence_stops_a_case_like_the_single_run(setup, ground, design):
+    d0 = design(0.0)
+    result = simulate(setup.building, T, ground, d0, 0.006)
+    assert result.diverged_at is not None
+    batched = simulate_many(setup.building, T, ground, [d0, d0], [0.006, 0.0])
+    assert_same_peaks(batched[0], result.peaks())
+    assert batched[1]['stable']
+
+
+def test_episode_without_samples(setup, design):
+    ground = np.zeros(1)
+    batched = simulate_many(setup.building, T, ground, [None, design(0.01)], [0.0, 0.01])
+    for peaks, (d, delay) in zip(batched, [(None, 0.0), (design(0.01), 0.01)]):
+        assert peaks == simulate(setup.building, T, ground, d, delay).peaks()
+
+
+def test_progress_counts_samples_and_stability_checks(setup, ground, design):
+    done = []
+    simulate_many(setup.building, T, ground[:1001], [design(0.0)] * 3, [0.0, 0.006, 0.001],
+                  progress=done.append)
+    assert sum(done) == 1000 + 3
+
+
+def test_batched_divergence_test_matches_one_state_at_a_time():
+    states = np.array([[0.0, 0.0, 0.0, 0.0], [1.5, 0.0, 0.0, 0.0], [0.0, -1.01, 0.0, 0.0],
+                       [0.0, 0.0, 50.0, 0.0], [np.nan, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, np.inf]])
+    flags = is_diverged(states)
+    assert flags.shape == (len(states),)
+    assert flags.tolist() == [is_diverged(z) for z in states] == [False, True, True, False,
+                                                                  True, True]
+
+
+def test_spectral_radii_and_margins_equal_the_single_functions(setup, design):
+    designs = [design(0.0), design(0.01), design(0.0105)]
+    delays = [0.004, 0.0102, 0.0105]
+    np.testing.assert_array_equal(
+        spectral_radii(setup.building, T, designs, delays),
+        [spectral_radius(setup.building, T, d, x) for d, x in zip(designs, delays)])
+    np.testing.assert_array_equal(delay_margins(setup.building, T, designs[:2]),
+                                  [delay_margin(setup.building, T, d) for d in designs[:2]])
+
+
+def test_design_gains_equal_design_gain(setup):
+    designs = design_gains(setup.building, T, setup.q, setup.r, [0.0, 0.0031])
+    for d, delay in zip(designs, [0.0, 0.0031]):
+        reference = design_gain(setup.building, T, setup.q, setup.r, delay)
+        assert (d.l, d.mbar) == (reference.l, reference.mbar)
+        np.testing.assert_array_equal(d.gain, reference.gain)
+
+
+def test_mismatched_cases_are_refused(setup, ground, design):
+    with pytest.raises(BatchError, match='2 designs and 1 delays'):
+        simulate_many(setup.building, T, ground, [None, None], [0.0])
+    bad = design(0.01)
+    wrong = type(bad)(delay=bad.delay, l=bad.l + 1, mbar=bad.mbar, gain=bad.gain)
+    with pytest.raises(BatchError, match=r'designs\[1\]: gain of shape \(1, 11\)'):
+        simulate_many(setup.building, T, ground, [None, wrong], [0.0, 0.01])

@@ -1,0 +1,167 @@
+"""The paper's experiments: Table 1 against direct simulations, the sweeps' stability claims."""
+
+import math
+
+import numpy as np
+import pytest
+
+from delay_lqr_ros import experiments
+from delay_lqr_ros.core.batch import blas_single_threaded
+from delay_lqr_ros.core.config import load_setup
+from delay_lqr_ros.core.ground_motion import episode_ground
+from delay_lqr_ros.core.lqr import design_gain
+from delay_lqr_ros.core.simulation import simulate
+from delay_lqr_ros.core.stability import delay_margin, spectral_radius
+
+T = 0.002
+
+
+@pytest.fixture(scope='module', autouse=True)
+def one_blas_thread():
+    with blas_single_threaded():
+        yield
+
+
+@pytest.fixture(scope='module')
+def setup():
+    return load_setup()
+
+
+@pytest.fixture(scope='module')
+def ground(setup):
+    return episode_ground(setup.record, setup.pga_g, setup.duration, T)
+
+
+@pytest.fixture(scope='module')
+def table(setup):
+    return {row.case: row for row in experiments.table1(setup, engine='core')}
+
+
+def direct_peaks(setup, ground, design_delay, delay, r=None):
+    design = None if design_delay is None else design_gain(
+        setup.building, T, setup.q, setup.r if r is None else r, design_delay)
+    return simulate(setup.building, T, ground, design, delay).peaks()
+
+
+def test_table_has_the_papers_columns_in_order(table):
+    assert list(table) == ['no control', 'DLQR', 'lambda 0.16 s', 'lambda 0.2 s',
+                           'lambda 0.159 s', 'lambda 0.199 s', 'DLQR*']
+    for row in table.values():
+        assert row.paper is experiments.PAPER_TABLE1[row.case]
+        assert len(row.paper['drift_cm']) == len(row.paper['accel_cm_s2']) == 3
+
+
+@pytest.mark.parametrize('case, design_delay, delay', [
+    ('no control', None, 0.0), ('DLQR', 0.0, 0.0), ('lambda 0.16 s', 0.16, 0.16),
+    ('lambda 0.2 s', 0.2, 0.2), ('lambda 0.159 s', 0.159, 0.159),
+    ('lambda 0.199 s', 0.199, 0.199)])
+def test_table_rows_equal_direct_simulations(setup, ground, table, case, design_delay, delay):
+    row = table[case]
+    assert (row.design_delay, row.delay) == (design_delay, delay)
+    assert row.peaks == direct_peaks(setup, ground, design_delay, delay)
+
+
+def test_dlqr_star_has_the_peak_force_of_the_02_s_run(setup, ground, table):
+    star = table['DLQR*']
+    target = table['lambda 0.2 s'].peaks['force_N']
+    assert star.peaks['force_N'] == pytest.approx(target, rel=1e-6)
+    assert star.peaks == direct_peaks(setup, ground, 0.0, 0.0, r=star.r)
+    # A weaker controller than DLQR: the plain DLQR force is higher than the target.
+    assert table['DLQR'].peaks['force_N'] > target and star.r[0, 0] > setup.r[0, 0]
+
+
+def test_fractional_and_whole_period_designs_perform_alike(table):
+    # Paper sect. 6: lambda = 0.2 vs 0.199 s and 0.16 vs 0.159 s give close control efficiency.
+    for whole, fractional in (('lambda 0.2 s', 'lambda 0.199 s'),
+                              ('lambda 0.16 s', 'lambda 0.159 s')):
+        a, b = table[whole].peaks, table[fractional].peaks
+        np.testing.assert_allclose(a['drift_m'], b['drift_m'], rtol=0.03)
+        np.testing.assert_allclose(a['accel_m_s2'], b['accel_m_s2'], rtol=0.03)
+        assert a['force_N'] == pytest.approx(b['force_N'], rel=0.03)
+
+
+def test_compensated_designs_stable_for_all_201_delays_up_to_04_s(setup, ground):
+    delays = experiments.sweep_delays(*experiments.MATCHED_SWEEP)
+    assert len(delays) == 201 and delays[-1] == pytest.approx(0.4)
+    runs = experiments.delay_sweep(setup, delays, matched=True)
+    assert all(run['stable'] for run in runs)
+    uncontrolled = direct_peaks(setup, ground, None, 0.0)
+    # Every compensated run reduces the first-story drift of the uncontrolled building.
+    assert max(run['drift_m'][0] for run in runs) < uncontrolled['drift_m'][0]
+    at_02 = runs[int(np.argmin(np.abs(delays - 0.2)))]
+    direct = direct_peaks(setup, ground, 0.2, 0.2)
+    for key in ('drift_m', 'accel_m_s2', 'force_N'):
+        np.testing.assert_allclose(at_02[key], direct[key], rtol=1e-9)
+
+
+def test_no_delay_design_unstable_from_0006_s_on(setup):
+    delays = experiments.sweep_delays(*experiments.FIXED_SWEEP)
+    runs = experiments.delay_sweep(setup.with_changes(design_delay=0.0), delays, matched=False)
+    stable = np.array([run['stable'] for run in runs])
+    assert not stable[delays >= 0.006 - 1e-12].any()
+    assert stable[0]
+    margin = experiments.design_margin(setup)
+    assert margin == delay_margin(setup.building, T, design_gain(setup.building, T, setup.q,
+                                                                 setup.r, 0.0))
+    np.testing.assert_array_equal(stable, delays < margin)
+
+
+def test_fractional_sweep_delays():
+    delays = experiments.sweep_delays(0.0, 0.4, 201, fractional=0.001, sample_period=T)
+    # lambda = l T - 0.001 s for l = 1..200; the negative first one is left out.
+    np.testing.assert_allclose(delays, np.arange(1, 201) * T - 0.001, atol=1e-15)
+    assert 0.199 == pytest.approx(delays[99])
+
+
+@pytest.mark.parametrize('arguments, message', [
+    ((0.1, 0.0, 5), 'expected delays 0 <= from <= to'),
+    ((-0.1, 0.0, 5), 'expected delays 0 <= from <= to'),
+    ((0.0, 0.1, 0), 'whole number of delays >= 1'),
+    ((0.0, 0.1, 2.5), 'whole number of delays >= 1'),
+    ((0.0, 0.0, 1, 0.001), 'is negative'),
+])
+def test_bad_sweeps_are_refused(arguments, message):
+    with pytest.raises(experiments.ExperimentError, match=message):
+        experiments.sweep_delays(*arguments, sample_period=T)
+
+
+def test_fractional_part_must_be_below_one_period():
+    with pytest.raises(experiments.ExperimentError, match='0 <= mbar < T = 0.002 s'):
+        experiments.sweep_delays(0.0, 0.4, 3, fractional=0.002, sample_period=T)
+
+
+@pytest.mark.parametrize('target, message', [
+    (1e-6, r'force stays above it for R from the given R to e\^\+2 times it'),
+    (1e6, r'force stays below it for R from the given R to e\^-2 times it')])
+def test_tune_r_reports_an_unreachable_force(setup, target, message):
+    short = setup.with_changes(duration=0.2)
+    with pytest.raises(experiments.ExperimentError, match=message):
+        experiments.tune_r(short, target, bracket_steps=2)
+
+
+def test_time_histories_compare_equal_force_runs(setup, ground):
+    runs = experiments.time_histories(setup.with_changes(duration=4.0), delay=0.2)
+    assert [name for name, _, _ in runs] == ['no_control', 'dlqr', 'compensated']
+    forces = [run.peaks()['force_N'] for _, _, run in runs]
+    assert forces[0] == 0 and forces[1] == pytest.approx(forces[2], rel=1e-6)
+    compensated = runs[2][2]
+    short = ground[:2001]
+    design = design_gain(setup.building, T, setup.q, setup.r, 0.2)
+    np.testing.assert_array_equal(compensated.drift,
+                                  simulate(setup.building, T, short, design, 0.2).drift)
+    plain = experiments.time_histories(setup.with_changes(duration=4.0), 0.2, tuned=False)
+    np.testing.assert_array_equal(
+        plain[1][2].command, simulate(setup.building, T, short, design_gain(
+            setup.building, T, setup.q, setup.r, 0.0), 0.0).command)
+
+
+def test_stability_map_is_spectral_radius_and_margin(setup):
+    designs, actuals = np.array([0.0, 0.004]), np.array([0.0, 0.003, 0.0045, 0.006])
+    radius, margin = experiments.stability_map(setup, designs, actuals)
+    assert radius.shape == (2, 4) and margin.shape == (2,)
+    for i, d in enumerate(designs):
+        design = design_gain(setup.building, T, setup.q, setup.r, d)
+        for j, x in enumerate(actuals):
+            assert radius[i, j] == spectral_radius(setup.building, T, design, x)
+        assert margin[i] == delay_margin(setup.building, T, design)
+        assert math.isfinite(margin[i]) and margin[i] > d
