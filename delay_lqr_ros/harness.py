@@ -1,0 +1,230 @@
+"""Run an episode through the four ROS 2 nodes in one process (lockstep sim time).
+
+>>> from delay_lqr_ros.harness import run_episode
+>>> result = run_episode(design_delay=0.2, delay=0.2)      # the paper's set-up otherwise
+>>> result.peaks()                                          # like core SimulationResult.peaks()
+
+The nodes share one executor and a private rclpy context; by default they
+live in a namespace of their own (``/delay_lqr_<pid>_<n>``, /clock included),
+so episodes running at the same time on one machine never see each other.
+"""
+
+from dataclasses import replace
+import itertools
+import os
+import time
+
+from rclpy.context import Context
+from rclpy.parameter import Parameter
+
+from .core.config import load_setup
+from .core.stability import spectral_radius
+from .nodes.controller import ControllerNode
+from .nodes.delay import DelayNode
+from .nodes.executor import make_executor
+from .nodes.params import controller_defaults, delay_defaults, plant_defaults
+from .nodes.params import recorder_defaults
+from .nodes.plant import PlantNode
+from .nodes.recorder import RecorderNode
+from .nodes.recording import EpisodeResult
+
+__all__ = ['Episode', 'EpisodeResult', 'node_parameters', 'run_episode']
+
+HARNESS_STARTUP_DELAY = 0.05
+"""Settle time [s] after the peers are matched (one process: matching is immediate)."""
+
+_episodes = itertools.count()
+
+
+def node_parameters(setup, *, control=True, method='predictor', output_dir='',
+                    use_sim_time=False):
+    """Return the parameters of each node for a set-up.
+
+    Parameters
+    ----------
+    setup : core.config.Setup
+    control : bool
+        False runs the controller disabled (zero force: the uncontrolled building).
+    method : {'predictor', 'dare'}
+        How the controller computes its gain (the same gain either way).
+    output_dir : str
+        Recorder output directory; '' writes nothing.
+    use_sim_time : bool
+        Run the nodes on the plant's /clock.  Their stamps come from the sample
+        index, not from their clocks, so the results are the same either way;
+        sim time costs a /clock callback per node and sample.
+
+    Returns
+    -------
+    dict
+        Node name -> list of rclpy.parameter.Parameter.
+    """
+    values = {
+        'plant': {**plant_defaults(setup), 'wait_for_recorder': True,
+                  'startup_delay': HARNESS_STARTUP_DELAY},
+        'controller': {**controller_defaults(setup), 'gain_method': method,
+                       'enabled': bool(control)},
+        'delay': delay_defaults(setup),
+        'recorder': {**recorder_defaults(setup), 'output_dir': str(output_dir)},
+    }
+    return {node: [Parameter('use_sim_time', value=bool(use_sim_time))]
+            + [Parameter(name, value=value) for name, value in node_values.items()]
+            for node, node_values in values.items()}
+
+
+class Episode:
+    """The four nodes of one episode in a private context, sharing one executor.
+
+    Use it directly to add nodes of your own (e.g. a parameter client) before
+    running; :func:`run_episode` is the one-call version.
+
+    Parameters
+    ----------
+    setup : core.config.Setup
+    control : bool
+        False: controller disabled (zero force).
+    method : {'predictor', 'dare'}
+        Gain computation of the controller.
+    executor : {'events', 'single', 'multi'}, optional
+        See :func:`delay_lqr_ros.nodes.executor.make_executor`.
+    namespace : str, optional
+        Namespace of the nodes; default a fresh private one.
+    output_dir : str
+        Recorder output directory; '' writes nothing.
+    use_sim_time : bool
+        Run the nodes on the plant's /clock (same results, slower).
+
+    Attributes
+    ----------
+    plant, controller, delay, recorder : rclpy.node.Node
+    context : rclpy.context.Context
+    executor : rclpy.executors.Executor
+    """
+
+    def __init__(self, setup, *, control=True, method='predictor', executor=None,
+                 namespace=None, output_dir='', use_sim_time=False):
+        self.setup = setup
+        if namespace is None:
+            namespace = f'/delay_lqr_{os.getpid()}_{next(_episodes)}'
+        self.namespace = namespace
+        self.context = Context()
+        self.context.init(args=[])
+        self._nodes = []
+        try:
+            self.executor = make_executor(executor, context=self.context)
+            parameters = node_parameters(setup, control=control, method=method,
+                                         output_dir=output_dir, use_sim_time=use_sim_time)
+            # /clock is private too: the nodes' sim time follows this episode's plant only.
+            options = {'context': self.context, 'namespace': namespace,
+                       'cli_args': ['--ros-args', '-r', '/clock:=clock']}
+            self.recorder = self.add_node(RecorderNode(
+                parameter_overrides=parameters['recorder'], **options))
+            self.delay = self.add_node(DelayNode(
+                parameter_overrides=parameters['delay'], **options))
+            self.controller = self.add_node(ControllerNode(
+                parameter_overrides=parameters['controller'], **options))
+            self.plant = self.add_node(PlantNode(
+                parameter_overrides=parameters['plant'], **options))
+        except BaseException:
+            self.close()
+            raise
+
+    def add_node(self, node):
+        """Spin ``node`` with the episode's nodes (create it with ``context=episode.context``)."""
+        self._nodes.append(node)
+        self.executor.add_node(node)
+        return node
+
+    def run(self, timeout=60.0):
+        """Spin until the recorder has the whole episode.
+
+        Parameters
+        ----------
+        timeout : float
+            Wall-clock limit [s].
+
+        Returns
+        -------
+        EpisodeResult
+            ``stable`` and ``spectral_radius`` as in core.simulation.simulate,
+            for the design and delay in use at the end; ``wall_time`` [s].
+
+        Raises
+        ------
+        TimeoutError
+            If the episode is not over within ``timeout``.
+        """
+        start = time.perf_counter()
+        self.executor.spin_until_future_complete(self.recorder.done, timeout_sec=timeout)
+        wall_time = time.perf_counter() - start
+        if not self.recorder.done.done():
+            if not self.context.ok():
+                raise KeyboardInterrupt('episode interrupted')
+            raise TimeoutError(
+                f'episode not over after {timeout:g} s: the plant is at sample '
+                f'{self.plant.sample} (finished: {self.plant.finished})')
+        result = self.recorder.done.result()
+        design = self.controller.design
+        rho = 0.0 if design is None else spectral_radius(
+            self.setup.building, self.setup.sample_period, design, self.delay.delay)
+        return replace(result, stable=result.diverged_at is None and rho < 1.0,
+                       spectral_radius=rho, wall_time=wall_time)
+
+    def close(self):
+        """Destroy the nodes and shut the context down."""
+        executor = getattr(self, 'executor', None)
+        if executor is not None:
+            executor.shutdown()
+        for node in self._nodes:
+            node.destroy_node()
+        self._nodes = []
+        self.context.try_shutdown()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def run_episode(setup=None, *, control=True, method='predictor', executor=None, timeout=60.0,
+                namespace=None, output_dir='', use_sim_time=False, **changes):
+    """Run one lockstep episode through the plant, controller, delay and recorder nodes.
+
+    Parameters
+    ----------
+    setup : core.config.Setup, optional
+        Default: the bundled paper set-up (core.config.load_setup()).
+    control : bool
+        False runs the controller disabled: zero force, the uncontrolled building
+        (core.simulation.simulate with design=None).
+    method : {'predictor', 'dare'}
+        How the controller computes its gain (the same gain either way).
+    executor : {'events', 'single', 'multi'}, optional
+        Default: the EventsExecutor where rclpy has it.
+    timeout : float
+        Wall-clock limit [s].
+    namespace : str, optional
+        Default: a fresh private namespace.
+    output_dir : str
+        If set, the recorder writes summary.json and histories.csv there.
+    use_sim_time : bool
+        Run the nodes on the plant's /clock (same results, slower).
+    **changes
+        Setup fields to replace, e.g. ``design_delay=0.2, delay=0.2, record='x.AT2'``.
+
+    Returns
+    -------
+    EpisodeResult
+        Histories at kT, k = 0..N-1 (time (N,), drift, drift_velocity, accel
+        (N, n), command, applied (N, r), ground (N,)), ``peaks()`` like the
+        core's, ``stable``, ``diverged_at``, ``spectral_radius``, ``reason``,
+        ``saturated_samples``, ``wall_time``.
+    """
+    setup = load_setup() if setup is None else setup
+    if changes:
+        setup = setup.with_changes(**changes)
+    with Episode(setup, control=control, method=method, executor=executor,
+                 namespace=namespace, output_dir=output_dir,
+                 use_sim_time=use_sim_time) as episode:
+        return episode.run(timeout)

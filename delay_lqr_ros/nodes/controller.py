@@ -1,0 +1,98 @@
+"""The controller node: delay-compensated LQR, U(k) for each state sample Z(k).
+
+On each ``state`` message it computes U(k) = -L1 Z(k) - L2 U(k-l) - ... -
+L_{l+1} U(k-1) (paper eq. 30) and publishes it on ``actuator_command``
+stamped with the sample time.  It knows only its design delay.
+
+A change of ``q``, ``r``, ``design_delay``, ``gain_method`` or ``enabled`` is
+validated and the new gain computed in the set-parameters callback (a failure
+refuses the change with the reason); the new gain is used from the next state
+sample on, with the history of the commands really issued.  ``enabled: false``
+commands zero force (the uncontrolled building), and those zeros are the
+history a later design starts from.
+"""
+
+import numpy as np
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+
+from . import topics
+from .executor import spin_node
+from .messages import force_message, MessageError, read_state
+from .params import (
+    check_controller, CONTROLLER_SPECS, controller_defaults, DESIGN_PARAMETERS,
+    ParameterSet)
+from ..core.controller import ControlLawError, DelayCompensatedLaw
+from ..core.lqr import Design
+
+
+class ControllerNode(Node):
+    """Computes the actuator command for each state sample."""
+
+    def __init__(self, **kwargs):
+        super().__init__('controller', **kwargs)
+        self._command_pub = self.create_publisher(
+            JointState, topics.ACTUATOR_COMMAND, topics.LOOP_QOS)
+        self._law = None
+        self._pending = None
+        self._params = ParameterSet(
+            self, CONTROLLER_SPECS, controller_defaults(), check_controller,
+            self._configure)
+        self._state_sub = self.create_subscription(
+            JointState, topics.STATE, self._on_state, topics.LOOP_QOS)
+
+    @property
+    def design(self):
+        """The lqr.Design in use; None while disabled."""
+        return self._active.design if self._active.enabled else None
+
+    def _configure(self, config, changed):
+        """Take a validated configuration: at once when starting, else at the next sample."""
+        if self._law is None:
+            building = config.common.building
+            self._n, self._r = building.n, building.r
+            self._off = Design(delay=0.0, l=0, mbar=0.0, gain=np.zeros((self._r, 2 * self._n)))
+            self._active = config
+            self._law = DelayCompensatedLaw(self._law_design(config), 2 * self._n, self._r,
+                                            config.capacity)
+            self._log_design('design')
+        elif changed & {*DESIGN_PARAMETERS, 'enabled'}:
+            self._pending = config
+
+    def _law_design(self, config):
+        return config.design if config.enabled else self._off
+
+    def _log_design(self, what):
+        if not self._active.enabled:
+            self.get_logger().info(f'{what}: disabled (zero force)')
+            return
+        design = self._active.design
+        self.get_logger().info(
+            f'{what}: design delay {design.delay:g} s = {design.l} T - {design.mbar:g} s, '
+            f'L1 = {np.array2string(design.gain[:, :2 * self._n], precision=5)}')
+
+    def _on_state(self, msg):
+        try:
+            stamp, z = read_state(msg, self._n)
+        except MessageError as error:
+            self.get_logger().error(f'{error}: no command')
+            return
+        if self._pending is not None:
+            self._active, self._pending = self._pending, None
+            self._law.retune(self._law_design(self._active))
+            self._log_design(f'from {stamp} ns')
+        try:
+            u = self._law.command(z)
+        except ControlLawError as error:
+            self.get_logger().error(f'{error}: commanding zero force')
+            u = np.zeros(self._r)
+        self._command_pub.publish(force_message(stamp, u))
+
+
+def main(args=None):
+    """Run the controller node."""
+    spin_node(ControllerNode, args)
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,94 @@
+"""The one place that chooses the executor the nodes spin in.
+
+Measured here (2 cores; Kilted 9.1.2 and Jazzy 7.1.6 wheels), the four nodes in
+one process running the paper's 8 s episode (4000 lockstep samples):
+
+================================  =========================  ==================
+executor                          wall time per episode      samples/s
+================================  =========================  ==================
+``EventsExecutor``                1.4 s (1.7 s sim time)     2,800 (2,300)
+``SingleThreadedExecutor``        6.1-6.6 s                  600-650
+``MultiThreadedExecutor``         12-50 s, or stalls         80-300
+================================  =========================  ==================
+
+The EventsExecutor deadlocks when another thread publishes while it spins, so
+the nodes publish only from their callbacks and timers.  Its ``spin()`` busy-waits
+without ever firing a timer on both wheels, so :func:`spin_node` loops over
+``spin_once`` instead (which, like ``spin_until_future_complete``, works).
+'multi' is kept for measurements only.
+"""
+
+import sys
+
+import rclpy
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
+
+try:
+    from rclpy.experimental import EventsExecutor
+except ImportError:  # rclpy older than Jazzy
+    EventsExecutor = None
+
+EXECUTORS = ('events', 'single', 'multi')
+SPIN_TIMEOUT = 0.5
+"""Longest wait [s] of one spin_once before the node checks for shutdown again."""
+DEFAULT_EXECUTOR = 'events' if EventsExecutor is not None else 'single'
+
+
+def make_executor(kind=None, *, context=None):
+    """Return a new executor.
+
+    Parameters
+    ----------
+    kind : {'events', 'single', 'multi'}, optional
+        Default :data:`DEFAULT_EXECUTOR` (the EventsExecutor where rclpy has
+        it); 'events' falls back to 'single' where it has not.
+    context : rclpy.context.Context, optional
+        Default: the global context.
+
+    Returns
+    -------
+    rclpy.executors.Executor
+    """
+    kind = kind or DEFAULT_EXECUTOR
+    if kind not in EXECUTORS:
+        raise ValueError(f'executor: expected one of {EXECUTORS}, got {kind!r}')
+    if kind == 'events' and EventsExecutor is not None:
+        return EventsExecutor(context=context)
+    if kind == 'multi':
+        return MultiThreadedExecutor(context=context)
+    return SingleThreadedExecutor(context=context)
+
+
+def spin_node(node_class, args=None):
+    """Run one node until Ctrl-C or shutdown: the body of each node's ``main``.
+
+    A node whose parameters are invalid does not start: the reason is logged
+    and the process exits with status 1.
+
+    Parameters
+    ----------
+    node_class : type
+        A Node subclass constructed without arguments.
+    args : list of str, optional
+        Command-line arguments for ``rclpy.init`` (default ``sys.argv``).
+    """
+    rclpy.init(args=args)
+    node = None
+    try:
+        try:
+            node = node_class()
+        except (ParameterException, ValueError) as error:
+            rclpy.logging.get_logger(node_class.__name__).fatal(f'cannot start: {error}')
+            sys.exit(1)
+        executor = make_executor()
+        executor.add_node(node)
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=SPIN_TIMEOUT)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()

@@ -1,0 +1,191 @@
+"""Conversion between the loop's standard messages and numpy arrays.
+
+Every message carries SI units (REP 103) and the sample time in its stamp.
+
+=====================  ======================  ===========================================
+topic                  type                    content
+=====================  ======================  ===========================================
+state                  sensor_msgs/JointState  names story_1..n, position = drift [m],
+                                               velocity = drift velocity [m/s]
+floor_acceleration     sensor_msgs/JointState  names floor_1..n, effort = absolute floor
+                                               acceleration [m/s^2] (JointState has no
+                                               acceleration field)
+ground_acceleration    sensor_msgs/Imu         linear_acceleration.x [m/s^2]; orientation
+                                               and angular velocity not provided
+                                               (covariance[0] = -1), acceleration
+                                               covariance unknown (zeros), REP 145
+actuator_command,      sensor_msgs/JointState  names actuator_1..r, effort = force [N];
+applied_force                                  the stamp says when the force acts
+=====================  ======================  ===========================================
+"""
+
+from functools import lru_cache
+
+import numpy as np
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import Imu, JointState
+
+from ..core.discretization import NS_PER_S
+
+GROUND_FRAME = 'ground'
+
+
+class MessageError(ValueError):
+    """A message that does not fit the building (wrong size, names or values)."""
+
+
+@lru_cache(maxsize=None)
+def _names(prefix, count):
+    return tuple(f'{prefix}_{i}' for i in range(1, count + 1))
+
+
+def names(prefix, count):
+    """Return ``[prefix_1, ..., prefix_count]`` (joint names of the messages)."""
+    return list(_names(prefix, count))
+
+
+def set_stamp(msg, time_ns):
+    """Stamp a message (with a header) with a time in integer nanoseconds."""
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(time_ns), NS_PER_S)
+
+
+def stamp_ns(stamp):
+    """Return a builtin_interfaces/Time as integer nanoseconds."""
+    return stamp.sec * NS_PER_S + stamp.nanosec
+
+
+def clock_message(time_ns):
+    """Return the rosgraph_msgs/Clock for ``time_ns``."""
+    msg = Clock()
+    msg.clock.sec, msg.clock.nanosec = divmod(int(time_ns), NS_PER_S)
+    return msg
+
+
+def _joint_state(time_ns, joint_names):
+    msg = JointState()
+    set_stamp(msg, time_ns)
+    msg.name = joint_names
+    return msg
+
+
+def _values(msg, field, expected_names, topic):
+    """Return ``msg.<field>`` as a finite float array matching ``expected_names``."""
+    values = np.array(getattr(msg, field), dtype=float)
+    if values.shape != (len(expected_names),):
+        raise MessageError(
+            f'{topic}: expected {len(expected_names)} {field} values, got {values.size}')
+    if msg.name and msg.name != expected_names:
+        raise MessageError(f'{topic}: expected names {expected_names}, got {list(msg.name)}')
+    if not np.isfinite(values).all():
+        raise MessageError(f'{topic}: {field} values must be finite, got {values.tolist()}')
+    return values
+
+
+def state_message(time_ns, z):
+    """Return the state message.
+
+    Parameters
+    ----------
+    time_ns : int
+        Sample time [ns].
+    z : ndarray, shape (2n,)
+        Drifts [m] then drift velocities [m/s].
+
+    Returns
+    -------
+    sensor_msgs.msg.JointState
+    """
+    n = len(z) // 2
+    msg = _joint_state(time_ns, names('story', n))
+    msg.position = z[:n]
+    msg.velocity = z[n:]
+    return msg
+
+
+def read_state(msg, n):
+    """Return (stamp [ns], Z (2n,)) of a state message of an n-story building."""
+    expected = names('story', n)
+    z = np.concatenate([_values(msg, 'position', expected, 'state'),
+                        _values(msg, 'velocity', expected, 'state')])
+    return stamp_ns(msg.header.stamp), z
+
+
+def force_message(time_ns, u):
+    """Return an actuator force message (command or applied force).
+
+    Parameters
+    ----------
+    time_ns : int
+        When the force acts [ns].
+    u : ndarray, shape (r,)
+        Force of each actuator [N].
+
+    Returns
+    -------
+    sensor_msgs.msg.JointState
+    """
+    msg = _joint_state(time_ns, names('actuator', len(u)))
+    msg.effort = u
+    return msg
+
+
+def read_force(msg, r, topic='applied_force'):
+    """Return (stamp [ns], force (r,) [N]) of an actuator force message."""
+    return stamp_ns(msg.header.stamp), _values(msg, 'effort', names('actuator', r), topic)
+
+
+def floor_acceleration_message(time_ns, accel):
+    """Return the floor acceleration message (values in ``effort``).
+
+    Parameters
+    ----------
+    time_ns : int
+        Sample time [ns].
+    accel : ndarray, shape (n,)
+        Absolute floor accelerations [m/s^2], floor 1 first.
+
+    Returns
+    -------
+    sensor_msgs.msg.JointState
+    """
+    msg = _joint_state(time_ns, names('floor', len(accel)))
+    msg.effort = accel
+    return msg
+
+
+def read_floor_acceleration(msg, n):
+    """Return (stamp [ns], accelerations (n,) [m/s^2]) of a floor acceleration message."""
+    return (stamp_ns(msg.header.stamp),
+            _values(msg, 'effort', names('floor', n), 'floor_acceleration'))
+
+
+def ground_message(time_ns, acceleration):
+    """Return the ground accelerometer message.
+
+    Parameters
+    ----------
+    time_ns : int
+        Sample time [ns].
+    acceleration : float
+        Horizontal ground acceleration [m/s^2].
+
+    Returns
+    -------
+    sensor_msgs.msg.Imu
+        Only ``linear_acceleration.x`` is measured (REP 145 covariance marks).
+    """
+    msg = Imu()
+    set_stamp(msg, time_ns)
+    msg.header.frame_id = GROUND_FRAME
+    msg.orientation_covariance[0] = -1.0
+    msg.angular_velocity_covariance[0] = -1.0
+    msg.linear_acceleration.x = float(acceleration)
+    return msg
+
+
+def read_ground(msg):
+    """Return (stamp [ns], ground acceleration [m/s^2]) of a ground accelerometer message."""
+    value = msg.linear_acceleration.x
+    if not np.isfinite(value):
+        raise MessageError(f'ground_acceleration: value must be finite, got {value}')
+    return stamp_ns(msg.header.stamp), value

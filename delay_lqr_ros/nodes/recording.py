@@ -1,0 +1,173 @@
+"""What the recorder keeps of an episode, and the files it writes (no rclpy here).
+
+:class:`EpisodeLog` collects the samples as they arrive and turns them into
+an :class:`EpisodeResult`, the node-loop twin of the core's
+``SimulationResult`` (same fields, same ``peaks()``).  :func:`write_files`
+writes ``summary.json`` and ``histories.csv``; other formats (a bag) belong
+next to it.
+"""
+
+import csv
+from dataclasses import dataclass
+import json
+import pathlib
+
+import numpy as np
+
+from ..core.simulation import SimulationResult
+
+CHANNELS = ('state', 'accel', 'ground', 'command', 'applied')
+SUMMARY_FILE = 'summary.json'
+HISTORIES_FILE = 'histories.csv'
+
+
+class RecordingError(ValueError):
+    """Samples that do not form an episode (gaps, wrong stamps)."""
+
+
+@dataclass
+class EpisodeResult(SimulationResult):
+    """Time histories of an episode run through the nodes, sampled at kT.
+
+    The fields of the core's SimulationResult (``peaks()`` included), with
+    ``applied`` the force the delay node delivered that acts from kT on (before
+    the plant's force limit, which the plant counts in ``saturated_samples``),
+    and:
+
+    Attributes
+    ----------
+    reason : str
+        Why the episode ended: 'completed', 'diverged' or 'invalid_force'.
+    saturated_samples : int
+        Samples in which the plant clipped the force to its force limit.
+    wall_time : float
+        Wall-clock time [s] the episode took (set by the harness).
+    """
+
+    reason: str = 'completed'
+    saturated_samples: int = 0
+    wall_time: float = float('nan')
+
+    @property
+    def samples(self):
+        """Number of samples recorded."""
+        return len(self.time)
+
+    def summary(self):
+        """Return the peaks and how the episode ended, as a JSON-ready dict."""
+        return {**self.peaks(), 'samples': self.samples, 'reason': self.reason,
+                'diverged_at': self.diverged_at, 'saturated_samples': self.saturated_samples,
+                'spectral_radius': None if np.isnan(self.spectral_radius)
+                else self.spectral_radius}
+
+
+class EpisodeLog:
+    """Samples of one episode, in arrival order per channel.
+
+    Parameters
+    ----------
+    n : int
+        Stories.
+    r : int
+        Actuators.
+    period_ns : int
+        Sampling period T [ns].
+    """
+
+    def __init__(self, n, r, period_ns):
+        self._n = n
+        self._r = r
+        self._period_ns = period_ns
+        self._stamps = {channel: [] for channel in CHANNELS}
+        self._values = {channel: [] for channel in CHANNELS}
+
+    def add(self, channel, stamp_ns, values):
+        """Keep one sample of a channel ('state', 'accel', 'ground', 'command', 'applied')."""
+        self._stamps[channel].append(stamp_ns)
+        self._values[channel].append(values)
+
+    def count(self):
+        """Return the number of samples of the sampled channels and of forwarded forces."""
+        return min(len(self._stamps[c]) for c in CHANNELS)
+
+    def result(self, samples=None, reason='completed', saturated_samples=0):
+        """Return the episode as arrays.
+
+        Parameters
+        ----------
+        samples : int, optional
+            Number of samples N of the episode (default: as many as every
+            channel has).
+        reason : str
+            How the episode ended ('diverged' marks it unstable).
+        saturated_samples : int
+
+        Returns
+        -------
+        EpisodeResult
+        """
+        count = self.count() if samples is None else samples
+        if self.count() < count:
+            raise RecordingError(f'expected {count} samples on every topic, got '
+                                 f'{ {c: len(v) for c, v in self._stamps.items()} }')
+        expected = np.arange(count) * self._period_ns
+        sampled = {}
+        for channel in CHANNELS[:-1]:
+            stamps = np.asarray(self._stamps[channel][:count], dtype=np.int64)
+            if not np.array_equal(stamps, expected):
+                k = int(np.argmax(stamps != expected))
+                raise RecordingError(
+                    f'{channel}: sample {k} expected at {expected[k]} ns, got {stamps[k]} ns')
+            sampled[channel] = np.array(self._values[channel][:count], dtype=float)
+        state = sampled['state'].reshape(count, 2 * self._n)
+        diverged = reason == 'diverged'
+        return EpisodeResult(
+            time=expected / 1e9, drift=state[:, :self._n], drift_velocity=state[:, self._n:],
+            accel=sampled['accel'].reshape(count, self._n), command=sampled['command'].reshape(
+                count, self._r),
+            applied=self._acting(expected), ground=sampled['ground'].reshape(count),
+            stable=not diverged, diverged_at=count if diverged else None, reason=reason,
+            saturated_samples=saturated_samples)
+
+    def _acting(self, times_ns):
+        """Return the delivered force acting from each time on (the latest stamped <= t)."""
+        stamps = np.asarray(self._stamps['applied'], dtype=np.int64)
+        values = np.array(self._values['applied'], dtype=float).reshape(-1, self._r)
+        index = np.searchsorted(stamps, times_ns, side='right') - 1
+        acting = np.zeros((len(times_ns), self._r))
+        acting[index >= 0] = values[index[index >= 0]]
+        return acting
+
+
+def write_files(output_dir, result):
+    """Write ``summary.json`` and ``histories.csv`` of an episode.
+
+    Parameters
+    ----------
+    output_dir : str or path-like
+        Created if missing.
+    result : EpisodeResult
+
+    Returns
+    -------
+    list of pathlib.Path
+        The files written.
+    """
+    directory = pathlib.Path(output_dir)
+    directory.mkdir(parents=True, exist_ok=True)
+    summary = directory / SUMMARY_FILE
+    summary.write_text(json.dumps(result.summary(), indent=2) + '\n')
+    n, r = result.drift.shape[1], result.command.shape[1]
+    columns = (['time_s'] + [f'drift_{i}_m' for i in range(1, n + 1)]
+               + [f'drift_velocity_{i}_m_s' for i in range(1, n + 1)]
+               + [f'accel_{i}_m_s2' for i in range(1, n + 1)] + ['ground_m_s2']
+               + [f'command_{j}_N' for j in range(1, r + 1)]
+               + [f'applied_{j}_N' for j in range(1, r + 1)])
+    table = np.column_stack([result.time, result.drift, result.drift_velocity, result.accel,
+                             result.ground, result.command, result.applied])
+    histories = directory / HISTORIES_FILE
+    with histories.open('w', newline='') as stream:
+        writer = csv.writer(stream)
+        writer.writerow(columns)
+        writer.writerows(table.tolist())
+    return [summary, histories]

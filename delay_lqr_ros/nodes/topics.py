@@ -1,0 +1,44 @@
+"""Topic names and QoS profiles shared by the nodes.
+
+Names are relative, so a namespace (``--ros-args -r __ns:=/lab``) moves the
+whole loop; only ``/clock`` is absolute, as ROS 2 time requires.
+
+The loop topics are reliable with a deep history so that nothing is dropped
+while a slow subscriber (the recorder) catches up.  They are volatile, so any
+reliable publisher or subscriber (``ros2 topic echo``, a user's own
+controller) matches them.  The end-of-episode and peaks messages are
+transient-local: a subscriber that joins late still receives the last one.
+"""
+
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+CLOCK = '/clock'
+STATE = 'state'
+FLOOR_ACCELERATION = 'floor_acceleration'
+GROUND_ACCELERATION = 'ground_acceleration'
+ACTUATOR_COMMAND = 'actuator_command'
+APPLIED_FORCE = 'applied_force'
+EPISODE_END = 'episode_end'
+PEAKS = 'peaks'
+PEAKS_REQUEST = 'peaks_request'
+
+LOOP_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1000,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE)
+"""Samples of the control loop: reliable, volatile, 1000 deep."""
+
+LATCHED_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL)
+"""Episode end and peaks summary: the last message reaches late subscribers."""
+
+CLOCK_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=10,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE)
+"""/clock: reliable, so both reliable and best-effort subscribers match."""

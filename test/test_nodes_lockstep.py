@@ -1,0 +1,176 @@
+"""Lockstep episodes through the four nodes equal the ROS-free core simulation.
+
+Each 8 s El Centro episode of the paper's set-up runs through plant, controller, delay and
+recorder in one process and is compared with core.simulation.simulate: the same peaks and
+the same histories (command, drift, accelerations, applied force) to 1e-9 relative.
+"""
+
+import json
+
+import numpy as np
+import pytest
+
+from conftest import require_rclpy
+
+require_rclpy()
+
+from rclpy.node import Node  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+from std_msgs.msg import Empty, String  # noqa: E402
+
+from delay_lqr_ros.core.config import load_setup  # noqa: E402
+from delay_lqr_ros.core.discretization import seconds_to_ns  # noqa: E402
+from delay_lqr_ros.core.ground_motion import episode_ground  # noqa: E402
+from delay_lqr_ros.core.lqr import design_gain  # noqa: E402
+from delay_lqr_ros.core.simulation import simulate  # noqa: E402
+from delay_lqr_ros.core.stability import spectral_radius  # noqa: E402
+from delay_lqr_ros.harness import Episode, run_episode  # noqa: E402
+from delay_lqr_ros.nodes.recording import HISTORIES_FILE, SUMMARY_FILE  # noqa: E402
+
+RTOL = 1e-9
+HISTORIES = ('drift', 'drift_velocity', 'accel', 'command', 'applied', 'ground')
+
+
+@pytest.fixture(scope='module')
+def setup():
+    return load_setup()
+
+
+def reference(setup, control=True, method='predictor'):
+    """Run the core simulation of a set-up."""
+    ground = episode_ground(setup.record, setup.pga_g, setup.duration, setup.sample_period)
+    design = design_gain(setup.building, setup.sample_period, setup.q, setup.r,
+                         setup.design_delay, method) if control else None
+    return simulate(setup.building, setup.sample_period, ground, design, setup.delay,
+                    setup.force_limit)
+
+
+def assert_same_history(got, expected, name):
+    assert got.shape == expected.shape, name
+    scale = max(float(np.max(np.abs(expected))), 1e-300)
+    np.testing.assert_allclose(got, expected, rtol=0, atol=RTOL * scale, err_msg=name)
+
+
+def assert_same_peaks(got, expected):
+    assert got['stable'] == expected['stable']
+    assert got['force_N'] == pytest.approx(expected['force_N'], rel=RTOL, abs=1e-300)
+    for key in ('drift_m', 'accel_m_s2'):
+        np.testing.assert_allclose(got[key], expected[key], rtol=RTOL, err_msg=key)
+
+
+def assert_same_run(result, ref, histories=HISTORIES):
+    assert_same_peaks(result.peaks(), ref.peaks())
+    for name in histories:
+        assert_same_history(getattr(result, name), getattr(ref, name), name)
+    np.testing.assert_allclose(result.time, ref.time, rtol=0, atol=1e-12)
+    assert result.diverged_at == ref.diverged_at
+    assert result.spectral_radius == pytest.approx(ref.spectral_radius, rel=1e-12)
+
+
+@pytest.mark.parametrize('control, design_delay, delay', [
+    (False, 0.0, 0.0),        # uncontrolled building
+    (True, 0.0, 0.0),         # DLQR, no delay
+    (True, 0.16, 0.16),       # compensated, whole periods
+    (True, 0.2, 0.2),         # 0.2 / 0.002 = 100.00000000000001
+    (True, 0.159, 0.159),     # fractional: 80 T - 0.001 s
+    (True, 0.199, 0.199),     # fractional: 100 T - 0.001 s
+    (True, 0.0, 0.004),       # no-delay design, 4 ms actual delay: still stable
+    (True, 0.0, 0.006),       # no-delay design, 6 ms: unstable, diverges
+])
+def test_episode_equals_core_simulation(setup, control, design_delay, delay):
+    setup = setup.with_changes(design_delay=design_delay, delay=delay)
+    result = run_episode(setup, control=control)
+    ref = reference(setup, control)
+    assert_same_run(result, ref)
+    assert result.samples == ref.time.size
+    if control:
+        design = design_gain(setup.building, setup.sample_period, setup.q, setup.r,
+                             design_delay)
+        rho = spectral_radius(setup.building, setup.sample_period, design, delay)
+        assert result.stable == (rho < 1.0)
+    else:
+        assert not np.any(result.command)
+    if result.stable:
+        assert result.reason == 'completed' and result.samples == 4000
+    print(f'{design_delay} / {delay}: {result.wall_time:.2f} s wall, {result.reason}')
+
+
+def test_no_delay_design_is_unstable_at_6_ms_and_diverges(setup):
+    result = run_episode(setup, design_delay=0.0, delay=0.006)
+    assert not result.stable and result.reason == 'diverged'
+    assert result.spectral_radius > 1.0
+    assert np.max(np.abs(result.drift[-1])) > 0.1
+
+
+@pytest.mark.parametrize('executor', ['single', 'events'])
+def test_short_episode_with_either_executor(setup, executor):
+    setup = setup.with_changes(duration=0.6, design_delay=0.159, delay=0.159)
+    assert_same_run(run_episode(setup, executor=executor), reference(setup))
+
+
+def test_sim_time_and_dare_gain_give_the_same_run(setup):
+    setup = setup.with_changes(duration=0.6, design_delay=0.05, delay=0.05)
+    result = run_episode(setup, method='dare', use_sim_time=True)
+    assert_same_run(result, reference(setup, method='dare'))
+
+
+def test_force_limit_saturates_the_force_that_reaches_the_structure(setup):
+    setup = setup.with_changes(duration=2.0, design_delay=0.2, delay=0.2, force_limit=1500.0)
+    result = run_episode(setup)
+    ref = reference(setup)
+    assert_same_run(result, ref, histories=('drift', 'accel', 'command', 'ground'))
+    # The recorder logs the force the delay node delivered; the plant clips it.
+    assert_same_history(np.clip(result.applied, -1500.0, 1500.0), ref.applied, 'applied')
+    assert result.saturated_samples == np.count_nonzero(np.abs(result.applied) > 1500.0) > 0
+
+
+def test_recorder_writes_its_files(setup, tmp_path):
+    setup = setup.with_changes(duration=0.2)
+    result = run_episode(setup, output_dir=str(tmp_path / 'run'))
+    summary = json.loads((tmp_path / 'run' / SUMMARY_FILE).read_text())
+    ref = reference(setup)
+    assert_same_peaks(summary, ref.peaks())
+    assert summary['samples'] == 100 and summary['reason'] == 'completed'
+    table = np.loadtxt(tmp_path / 'run' / HISTORIES_FILE, delimiter=',', skiprows=1)
+    assert table.shape == (100, 1 + 3 * 3 + 1 + 2)
+    assert_same_history(table[:, 11], ref.command[:, 0], 'command')
+    assert_same_history(table[:, 1:4], result.drift, 'drift')
+
+
+class PeaksListener(Node):
+    """Asks for the peaks once mid-episode and keeps every peaks message."""
+
+    def __init__(self, episode, ask_at):
+        super().__init__('listener', namespace=episode.namespace, context=episode.context)
+        self.summaries = []
+        self._ask_at = ask_at * seconds_to_ns(episode.setup.sample_period)
+        self._request = self.create_publisher(Empty, 'peaks_request', 10)
+        self.create_subscription(JointState, 'state', self._on_state, 1000)
+        self.create_subscription(
+            String, 'peaks', lambda msg: self.summaries.append(json.loads(msg.data)), 10)
+
+    def _on_state(self, msg):
+        if msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec == self._ask_at:
+            self._request.publish(Empty())
+
+
+def test_peaks_topic_at_the_end_and_on_request(setup):
+    setup = setup.with_changes(duration=1.0)
+    with Episode(setup) as episode:
+        listener = episode.add_node(PeaksListener(episode, ask_at=200))
+        result = episode.run()
+        # The final summary is published once the recorder has everything; spin it out.
+        for _ in range(50):
+            if listener.summaries and listener.summaries[-1]['complete']:
+                break
+            episode.executor.spin_once(timeout_sec=0.1)
+    partial, final = listener.summaries[0], listener.summaries[-1]
+    assert not partial['complete'] and 200 <= partial['samples'] < 500
+    assert partial['reason'] == 'running'
+    assert final['complete'] and final['samples'] == 500 and final['reason'] == 'completed'
+    assert_same_peaks(final, result.peaks())
+    ref = reference(setup)
+    # The partial peaks are those of the samples recorded by then.
+    k = partial['samples']
+    np.testing.assert_allclose(partial['drift_m'], np.max(np.abs(ref.drift[:k]), axis=0),
+                               rtol=RTOL)

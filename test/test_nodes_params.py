@@ -1,0 +1,179 @@
+"""Node parameters: conversion, pure check_* validators and defaults, without spinning a node."""
+
+import math
+
+import numpy as np
+import pytest
+import yaml
+
+from conftest import require_rclpy
+
+require_rclpy()
+
+from delay_lqr_ros.core.config import default_config_path, load_setup  # noqa: E402
+from delay_lqr_ros.core.ground_motion import episode_ground  # noqa: E402
+from delay_lqr_ros.core.lqr import design_gain  # noqa: E402
+from delay_lqr_ros.nodes import params  # noqa: E402
+
+SPECS = {spec.name: spec for spec in (
+    params.PLANT_SPECS + params.CONTROLLER_SPECS + params.DELAY_SPECS + params.RECORDER_SPECS)}
+
+
+@pytest.fixture(scope='module')
+def setup():
+    return load_setup()
+
+
+def values_of(defaults, **changes):
+    """Convert defaults (plus changes) the way the node's callback does."""
+    return {name: params.coerce(SPECS[name], value)
+            for name, value in {**defaults, **changes}.items()}
+
+
+def test_double_accepts_an_integer_and_converts_it():
+    value = params.coerce(SPECS['delay'], 0)
+    assert value == 0.0 and isinstance(value, float)
+
+
+@pytest.mark.parametrize('value, reason', [
+    ('abc', 'delay: expected a number, got a string'),
+    (True, 'delay: expected a number, got a bool'),
+    ([0.1], 'delay: expected a number, got an array'),
+    (-0.001, 'delay: expected a value in [0, inf], got -0.001'),
+    (-1, 'delay: expected a value in [0, inf], got -1'),
+    (math.nan, 'delay: expected a finite number, got nan'),
+])
+def test_double_refuses_with_a_reason(value, reason):
+    with pytest.raises(params.ParameterError) as error:
+        params.coerce(SPECS['delay'], value)
+    assert str(error.value) == reason
+
+
+def test_double_array_accepts_integers():
+    value = params.coerce(SPECS['q'], [100000, 10000, 1000, 1, 1, 1])
+    assert value == (1e5, 1e4, 1e3, 1.0, 1.0, 1.0)
+    assert all(isinstance(v, float) for v in value)
+
+
+@pytest.mark.parametrize('value', [[], 'abc', 1.0, [1.0, 'x'], [True, False]])
+def test_double_array_refuses_other_types(value):
+    with pytest.raises(params.ParameterError, match='masses: expected'):
+        params.coerce(SPECS['masses'], value)
+
+
+def test_integer_array_refuses_doubles():
+    with pytest.raises(params.ParameterError, match='actuator_stories: expected a non-empty '
+                       'array of integers'):
+        params.coerce(SPECS['actuator_stories'], [1.0])
+
+
+def test_string_and_bool_types_are_checked():
+    assert params.coerce(SPECS['record'], 'x.AT2') == 'x.AT2'
+    with pytest.raises(params.ParameterError, match='record: expected a string, got int'):
+        params.coerce(SPECS['record'], 3)
+    with pytest.raises(params.ParameterError, match='enabled: expected a bool, got a string'):
+        params.coerce(SPECS['enabled'], 'true')
+
+
+def test_descriptors_mark_read_only_and_dynamic_typing():
+    desc = params.descriptor(SPECS['sample_period'])
+    assert desc.read_only and desc.dynamic_typing
+    assert desc.floating_point_range[0].from_value == pytest.approx(1e-6)
+    assert params.descriptor(SPECS['delay']).read_only is False
+    assert params.descriptor(SPECS['max_delay']).read_only is True
+    assert params.descriptor(SPECS['design_delay']).description.endswith('(live)')
+    assert not params.descriptor(SPECS['enabled']).dynamic_typing
+
+
+def test_defaults_are_the_bundled_paper_yaml(setup):
+    document = yaml.safe_load(default_config_path().read_text())
+    sections = {
+        'plant': params.plant_defaults(setup), 'controller': params.controller_defaults(setup),
+        'delay': params.delay_defaults(setup), 'recorder': params.recorder_defaults(setup)}
+    for node, defaults in sections.items():
+        expected = {**document['/**']['ros__parameters'], **document[node]['ros__parameters']}
+        for name, value in expected.items():
+            if isinstance(value, str):
+                assert defaults[name] == value, (node, name)
+            else:
+                assert defaults[name] == pytest.approx(value), (node, name)
+
+
+def test_controller_check_designs_the_core_gain(setup):
+    values = values_of(params.controller_defaults(setup), design_delay=0.159)
+    config = params.check_controller(values)
+    expected = design_gain(setup.building, setup.sample_period, setup.q, setup.r, 0.159)
+    assert config.design.l == expected.l == 80
+    np.testing.assert_array_equal(config.design.gain, expected.gain)
+    assert config.capacity == 500 and config.enabled
+
+
+def test_controller_full_matrix_weights_equal_diagonal_ones(setup):
+    defaults = params.controller_defaults(setup)
+    full = values_of(defaults, q=np.diag(defaults['q']).ravel().tolist())
+    diagonal = values_of(defaults)
+    np.testing.assert_array_equal(params.check_controller(full).design.gain,
+                                  params.check_controller(diagonal).design.gain)
+
+
+@pytest.mark.parametrize('changes, reason', [
+    ({'q': [1.0, 2.0]}, 'q: expected 6 diagonal entries or 36 entries'),
+    ({'q': (np.eye(6) + np.eye(6, k=1)).ravel().tolist()}, 'Q: must be symmetric'),
+    ({'q': [1.0, 1.0, 1.0, -1.0, 1.0, 1.0]}, 'Q: must be positive semidefinite'),
+    ({'r': [0.0]}, 'R: must be positive definite'),
+    ({'r': [-1.0]}, 'R: must be positive definite'),
+    ({'r': [1.0, 2.0]}, 'r: expected 1 diagonal entries or 1 entries'),
+    ({'design_delay': 1.5}, 'design_delay: expected at most max_design_delay = 1 s'),
+    ({'gain_method': 'lmi'}, "gain_method: expected one of ('predictor', 'dare'), got 'lmi'"),
+    ({'actuator_stories': [4]}, 'actuator_stories: each entry must be a story number 1..3'),
+    ({'sample_period': 0.0020000005}, 'sample_period: expected a whole number of nano'),
+])
+def test_controller_check_refuses_with_the_reason(setup, changes, reason):
+    with pytest.raises(ValueError) as error:
+        params.check_controller(values_of(params.controller_defaults(setup), **changes))
+    assert reason in str(error.value)
+
+
+def test_plant_check_scales_the_ground_like_the_core(setup):
+    config = params.check_plant(values_of(params.plant_defaults(setup), pga_g=0.3,
+                                          duration=2.0))
+    np.testing.assert_array_equal(
+        config.ground, episode_ground(setup.record, 0.3, 2.0, setup.sample_period))
+
+
+@pytest.mark.parametrize('changes, reason', [
+    ({'record': 'kobe_1995'}, "unknown ground motion 'kobe_1995'"),
+    ({'record': '/nonexistent/record.AT2'}, "cannot read ground-motion file '/nonexistent/"),
+    ({'record_units': 'furlong/s2'}, "expected one of 'g', 'm/s2' or 'cm/s2'"),
+    ({'duration': 0.003}, 'expected a multiple of the sample period'),
+    ({'duration': 0.0}, 'duration: expected a value > 0 s'),
+    ({'pga_g': 0.0}, 'pga_g: expected a value > 0 g'),
+])
+def test_plant_check_refuses_with_the_reason(setup, changes, reason):
+    with pytest.raises(ValueError) as error:
+        params.check_plant(values_of(params.plant_defaults(setup), **changes))
+    assert reason in str(error.value)
+
+
+def test_plant_reads_a_csv_file_with_its_units(setup, tmp_path):
+    path = tmp_path / 'pulse.csv'
+    path.write_text('0.0,0.0\n0.01,50.0\n0.02,-100.0\n0.03,0.0\n')
+    config = params.check_plant(values_of(
+        params.plant_defaults(setup), record=str(path), record_units='cm/s2', duration=0.04,
+        pga_g=0.1))
+    # Peak |a| (100 cm/s^2 at 0.02 s) becomes 0.1 g; 50 cm/s^2 at 0.01 s half of it.
+    assert config.ground[10] == pytest.approx(-0.1 * 9.80665)
+    assert config.ground[5] == pytest.approx(0.05 * 9.80665)
+
+
+def test_delay_check(setup):
+    config = params.check_delay(values_of(params.delay_defaults(setup), delay=0.159))
+    assert config.delay_ns == 159_000_000
+    with pytest.raises(ValueError, match='delay: expected at most max_delay = 1 s, got 2 s'):
+        params.check_delay(values_of(params.delay_defaults(setup), delay=2.0))
+
+
+def test_flat_weight_round_trips():
+    full = np.array([[2.0, 1.0], [1.0, 3.0]])
+    assert params.flat_weight(full) == [2.0, 1.0, 1.0, 3.0]
+    assert params.flat_weight(np.diag([4.0, 5.0])) == [4.0, 5.0]

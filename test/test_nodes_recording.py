@@ -1,0 +1,84 @@
+"""Recording: histories from samples as they arrive, the applied force at kT+, the files."""
+
+import csv
+import json
+
+import numpy as np
+import pytest
+
+from conftest import require_rclpy
+
+require_rclpy()
+
+from delay_lqr_ros.core.simulation import peaks  # noqa: E402
+from delay_lqr_ros.nodes.recording import EpisodeLog, RecordingError, write_files  # noqa: E402
+
+T_NS = 2_000_000
+
+
+def filled_log(samples, force_stamps):
+    log = EpisodeLog(n=2, r=1, period_ns=T_NS)
+    for k in range(samples):
+        log.add('state', k * T_NS, np.array([k, -k, 0.5 * k, 0.0]) * 1e-3)
+        log.add('accel', k * T_NS, np.array([k, 2.0 * k]))
+        log.add('ground', k * T_NS, 0.1 * k)
+        log.add('command', k * T_NS, np.array([10.0 * k]))
+    for j, stamp in enumerate(force_stamps):
+        log.add('applied', stamp, np.array([10.0 * j]))
+    return log
+
+
+def test_applied_force_is_the_latest_stamped_at_or_before_each_sample():
+    # Commands j forwarded with a delay of 1.5 periods: U(j) acts from (j + 1.5) T.
+    stamps = [j * T_NS + 3 * T_NS // 2 for j in range(5)]
+    result = filled_log(5, stamps).result()
+    # At kT the latest force stamped <= kT is U(k - 2): 0 for k < 2.
+    np.testing.assert_array_equal(result.applied[:, 0], [0.0, 0.0, 0.0, 10.0, 20.0])
+
+
+def test_a_force_stamped_exactly_at_the_sample_acts_from_it():
+    result = filled_log(3, [0, T_NS, 2 * T_NS]).result()
+    np.testing.assert_array_equal(result.applied[:, 0], [0.0, 10.0, 20.0])
+
+
+def test_histories_and_peaks():
+    result = filled_log(4, [0, T_NS, 2 * T_NS, 3 * T_NS]).result(reason='diverged')
+    np.testing.assert_allclose(result.time, [0.0, 0.002, 0.004, 0.006])
+    np.testing.assert_allclose(result.drift[:, 1], [0.0, -1e-3, -2e-3, -3e-3])
+    np.testing.assert_allclose(result.drift_velocity,
+                               [[0.0, 0.0], [5e-4, 0.0], [1e-3, 0.0], [1.5e-3, 0.0]])
+    assert not result.stable and result.diverged_at == 4 and result.samples == 4
+    assert result.peaks() == peaks(result.drift, result.accel, result.command, False)
+    assert result.peaks()['force_N'] == 30.0
+
+
+def test_fewer_samples_than_announced_is_an_error():
+    with pytest.raises(RecordingError, match='expected 5 samples'):
+        filled_log(4, [0] * 4).result(samples=5)
+
+
+def test_a_gap_in_the_stamps_is_an_error():
+    log = filled_log(2, [0, 0])
+    log.add('state', 3 * T_NS, np.zeros(4))
+    for channel in ('accel', 'ground', 'command', 'applied'):
+        log.add(channel, 2 * T_NS, np.zeros(2) if channel == 'accel' else
+                0.0 if channel == 'ground' else np.zeros(1))
+    with pytest.raises(RecordingError, match='state: sample 2 expected at 4000000 ns, got '
+                       '6000000 ns'):
+        log.result()
+
+
+def test_files(tmp_path):
+    result = filled_log(3, [0, T_NS, 2 * T_NS]).result(saturated_samples=2)
+    paths = write_files(tmp_path / 'out', result)
+    summary = json.loads(paths[0].read_text())
+    assert summary == {**result.peaks(), 'samples': 3, 'reason': 'completed',
+                       'diverged_at': None, 'saturated_samples': 2, 'spectral_radius': None}
+    with paths[1].open() as stream:
+        rows = list(csv.reader(stream))
+    assert rows[0] == ['time_s', 'drift_1_m', 'drift_2_m', 'drift_velocity_1_m_s',
+                       'drift_velocity_2_m_s', 'accel_1_m_s2', 'accel_2_m_s2', 'ground_m_s2',
+                       'command_1_N', 'applied_1_N']
+    table = np.array(rows[1:], dtype=float)
+    np.testing.assert_array_equal(table[:, 1], result.drift[:, 0])
+    np.testing.assert_array_equal(table[:, 9], result.applied[:, 0])
