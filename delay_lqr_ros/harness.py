@@ -37,7 +37,7 @@ _episodes = itertools.count()
 
 
 def node_parameters(setup, *, control=True, method='predictor', output_dir='',
-                    use_sim_time=False):
+                    use_sim_time=True):
     """Return the parameters of each node for a set-up.
 
     Parameters
@@ -50,9 +50,9 @@ def node_parameters(setup, *, control=True, method='predictor', output_dir='',
     output_dir : str
         Recorder output directory; '' writes nothing.
     use_sim_time : bool
-        Run the nodes on the plant's /clock.  Their stamps come from the sample
-        index, not from their clocks, so the results are the same either way;
-        sim time costs a /clock callback per node and sample.
+        Run the nodes on the plant's /clock (default, design.md section 4).  Their
+        stamps come from the sample index, not from their clocks, so False gives
+        the same results and saves a /clock callback per node and sample.
 
     Returns
     -------
@@ -92,7 +92,7 @@ class Episode:
     output_dir : str
         Recorder output directory; '' writes nothing.
     use_sim_time : bool
-        Run the nodes on the plant's /clock (same results, slower).
+        Run the nodes on the plant's /clock (default; False: same results, faster).
 
     Attributes
     ----------
@@ -102,7 +102,7 @@ class Episode:
     """
 
     def __init__(self, setup, *, control=True, method='predictor', executor=None,
-                 namespace=None, output_dir='', use_sim_time=False):
+                 namespace=None, output_dir='', use_sim_time=True):
         self.setup = setup
         if namespace is None:
             namespace = f'/delay_lqr_{os.getpid()}_{next(_episodes)}'
@@ -188,7 +188,7 @@ class Episode:
 
 
 def run_episode(setup=None, *, control=True, method='predictor', executor=None, timeout=60.0,
-                namespace=None, output_dir='', use_sim_time=False, **changes):
+                namespace=None, output_dir='', use_sim_time=True, **changes):
     """Run one lockstep episode through the plant, controller, delay and recorder nodes.
 
     Parameters
@@ -209,7 +209,7 @@ def run_episode(setup=None, *, control=True, method='predictor', executor=None, 
     output_dir : str
         If set, the recorder writes summary.json and histories.csv there.
     use_sim_time : bool
-        Run the nodes on the plant's /clock (same results, slower).
+        Run the nodes on the plant's /clock (default; False: same results, faster).
     **changes
         Setup fields to replace, e.g. ``design_delay=0.2, delay=0.2, record='x.AT2'``.
 

@@ -92,6 +92,8 @@ def test_defaults_are_the_bundled_paper_yaml(setup):
         'delay': params.delay_defaults(setup), 'recorder': params.recorder_defaults(setup)}
     for node, defaults in sections.items():
         expected = {**document['/**']['ros__parameters'], **document[node]['ros__parameters']}
+        # use_sim_time is rclpy's own parameter, not one the nodes declare.
+        expected.pop('use_sim_time')
         for name, value in expected.items():
             if isinstance(value, str):
                 assert defaults[name] == value, (node, name)

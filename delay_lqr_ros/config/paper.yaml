@@ -3,6 +3,7 @@
 # A ROS 2 parameters file: ros2 run delay_lqr_ros <node> --ros-args --params-file paper.yaml
 /**:
   ros__parameters:
+    use_sim_time: true              # lockstep: every node runs on the plant's /clock
     sample_period: 0.002            # s
     masses: [1000.0, 1000.0, 1000.0]          # kg, floor 1 first
     stiffnesses: [980000.0, 980000.0, 980000.0]  # N/m, story 1 first
