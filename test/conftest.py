@@ -20,6 +20,7 @@ Environment read by the tests:
 import importlib
 import os
 
+import numpy as np
 import pytest
 
 # A private domain per test process, so two test runs on one machine never see each other.
@@ -122,3 +123,45 @@ def ros_context():
         yield context
     finally:
         context.try_shutdown()
+
+
+@pytest.fixture(scope='session', autouse=True)
+def one_blas_thread():
+    """Run the whole suite on one BLAS thread: threaded BLAS is slower on these small matrices."""
+    from delay_lqr_ros.core.batch import blas_single_threaded
+
+    with blas_single_threaded():
+        yield
+
+
+@pytest.fixture(scope='session')
+def setup():
+    """Return the paper's set-up (the bundled ``config/paper.yaml``)."""
+    from delay_lqr_ros.core.config import load_setup
+
+    return load_setup()
+
+
+@pytest.fixture(scope='session')
+def ground(setup):
+    """Return the paper's ground motion at the sample instants: El Centro NS, 0.12 g, 8 s."""
+    from delay_lqr_ros.core.ground_motion import episode_ground
+
+    return episode_ground(setup.record, setup.pga_g, setup.duration, setup.sample_period)
+
+
+@pytest.fixture(scope='session')
+def floor_model():
+    """Return a function giving the textbook floor-coordinate M, C, K of a shear building."""
+    def model(masses, stiffnesses, dampings):
+        n = len(masses)
+        k_mat = np.zeros((n, n))
+        c_mat = np.zeros((n, n))
+        for mat, story in ((k_mat, stiffnesses), (c_mat, dampings)):
+            for i in range(n):
+                mat[i, i] += story[i]
+                if i + 1 < n:
+                    mat[i, i] += story[i + 1]
+                    mat[i, i + 1] = mat[i + 1, i] = -story[i + 1]
+        return np.diag(masses), c_mat, k_mat
+    return model

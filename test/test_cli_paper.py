@@ -11,8 +11,6 @@ import numpy as np
 import pytest
 
 from delay_lqr_ros import cli
-from delay_lqr_ros.core.batch import blas_single_threaded
-from delay_lqr_ros.core.config import load_setup
 from delay_lqr_ros.core.ground_motion import episode_ground
 from delay_lqr_ros.core.lqr import design_gain
 from delay_lqr_ros.core.simulation import simulate
@@ -20,17 +18,6 @@ from delay_lqr_ros.core.stability import delay_margin, spectral_radius
 
 T = 0.002
 PNG_MAGIC = b'\x89PNG\r\n\x1a\n'
-
-
-@pytest.fixture(scope='module', autouse=True)
-def one_blas_thread():
-    with blas_single_threaded():
-        yield
-
-
-@pytest.fixture(scope='module')
-def setup():
-    return load_setup()
 
 
 def run(*argv):

@@ -3,7 +3,6 @@
 import numpy as np
 import pytest
 
-from delay_lqr_ros.core.config import load_setup
 from delay_lqr_ros.core.discretization import discretize
 from delay_lqr_ros.core.lqr import (
     augmented_system, check_weights, delayed_lqr_gain, design_gain, dlqr, weight_matrix,
@@ -11,11 +10,6 @@ from delay_lqr_ros.core.lqr import (
 from delay_lqr_ros.core.model import ShearBuilding
 
 PAPER_GAIN = 1e7 * np.array([1.7557, -0.1321, 0.0777, 0.0420, 0.0210, 0.0087])
-
-
-@pytest.fixture(scope='module')
-def setup():
-    return load_setup()
 
 
 def riccati_iteration(f, g, q, r, steps=200000):

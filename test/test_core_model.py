@@ -3,28 +3,11 @@
 import numpy as np
 import pytest
 
-from delay_lqr_ros.core.config import load_setup
 from delay_lqr_ros.core.model import ModelError, ShearBuilding
 
 
-def floor_coordinate_model(masses, k, c):
-    """Textbook tridiagonal M, C, K of a shear building in floor displacements."""
-    n = len(masses)
-    kk = np.zeros((n, n))
-    cc = np.zeros((n, n))
-    for i in range(n):
-        kk[i, i] += k[i]
-        cc[i, i] += c[i]
-        if i + 1 < n:
-            kk[i, i] += k[i + 1]
-            kk[i, i + 1] = kk[i + 1, i] = -k[i + 1]
-            cc[i, i] += c[i + 1]
-            cc[i, i + 1] = cc[i + 1, i] = -c[i + 1]
-    return np.diag(masses), cc, kk
-
-
-def test_paper_building_modal_frequencies_and_damping():
-    building = load_setup().building
+def test_paper_building_modal_frequencies_and_damping(setup):
+    building = setup.building
     # design.md: modal frequencies 2.217, 6.213, 8.978 Hz; first-mode damping about 1 %.
     np.testing.assert_allclose(building.modal_frequencies(), [2.217, 6.213, 8.978], atol=1e-3)
     a, _, _ = building.state_space()
@@ -34,11 +17,11 @@ def test_paper_building_modal_frequencies_and_damping():
 
 
 @pytest.mark.parametrize('stories', [(1,), (2,), (1, 3)])
-def test_drift_model_equals_floor_model(stories):
+def test_drift_model_equals_floor_model(floor_model, stories):
     masses, k, c = [1000.0, 1200.0, 900.0], [9.8e5, 8e5, 7e5], [1407.0, 1000.0, 900.0]
     building = ShearBuilding(masses, k, c, stories)
     a, b, e = building.state_space()
-    m, cc, kk = floor_coordinate_model(masses, k, c)
+    m, cc, kk = floor_model(masses, k, c)
     n = 3
     tr = np.tril(np.ones((n, n)))
     rng = np.random.default_rng(1)

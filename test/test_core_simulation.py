@@ -4,38 +4,15 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from delay_lqr_ros.core.config import load_setup
 from delay_lqr_ros.core.controller import DelayCompensatedLaw
-from delay_lqr_ros.core.ground_motion import episode_ground
 from delay_lqr_ros.core.lqr import design_gain
 from delay_lqr_ros.core.simulation import simulate
 
 
-@pytest.fixture(scope='module')
-def setup():
-    return load_setup()
-
-
-@pytest.fixture(scope='module')
-def ground(setup):
-    return episode_ground(setup.record, setup.pga_g, setup.duration, setup.sample_period)
-
-
-def newmark_uncontrolled(building, ground, T, substeps=10):
-    """Average-acceleration Newmark in floor coordinates on a T/substeps grid."""
+def newmark_uncontrolled(floor_model, building, ground, T, substeps=10):
+    """Integrate by average-acceleration Newmark in floor coordinates on a T/substeps grid."""
     n = building.n
-    m = np.diag(building.masses)
-    k, c = building.stiffnesses, building.dampings
-    kk = np.zeros((n, n))
-    cc = np.zeros((n, n))
-    for i in range(n):
-        kk[i, i] += k[i]
-        cc[i, i] += c[i]
-        if i + 1 < n:
-            kk[i, i] += k[i + 1]
-            kk[i, i + 1] = kk[i + 1, i] = -k[i + 1]
-            cc[i, i] += c[i + 1]
-            cc[i, i + 1] = cc[i + 1, i] = -c[i + 1]
+    m, cc, kk = floor_model(building.masses, building.stiffnesses, building.dampings)
     h = T / substeps
     fine = np.interp(np.arange((ground.size - 1) * substeps + 1) * h,
                      np.arange(ground.size) * T, ground)
@@ -56,9 +33,9 @@ def newmark_uncontrolled(building, ground, T, substeps=10):
     return np.array(drifts), np.array(accels)
 
 
-def test_uncontrolled_equals_newmark(setup, ground):
+def test_uncontrolled_equals_newmark(floor_model, setup, ground):
     result = simulate(setup.building, setup.sample_period, ground)
-    drift, accel = newmark_uncontrolled(setup.building, ground, setup.sample_period)
+    drift, accel = newmark_uncontrolled(floor_model, setup.building, ground, setup.sample_period)
     peaks = result.peaks()
     np.testing.assert_allclose(peaks['drift_m'], np.max(np.abs(drift), axis=0), rtol=5e-3)
     np.testing.assert_allclose(peaks['accel_m_s2'], np.max(np.abs(accel), axis=0), rtol=5e-3)

@@ -5,16 +5,10 @@ import math
 import numpy as np
 import pytest
 
-from delay_lqr_ros.core.config import load_setup
 from delay_lqr_ros.core.controller import DelayCompensatedLaw
 from delay_lqr_ros.core.discretization import decompose_delay, discretize
 from delay_lqr_ros.core.lqr import design_gain
 from delay_lqr_ros.core.stability import closed_loop_matrix, delay_margin, spectral_radius
-
-
-@pytest.fixture(scope='module')
-def setup():
-    return load_setup()
 
 
 def design(setup, delay):

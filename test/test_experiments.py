@@ -6,30 +6,11 @@ import numpy as np
 import pytest
 
 from delay_lqr_ros import experiments
-from delay_lqr_ros.core.batch import blas_single_threaded
-from delay_lqr_ros.core.config import load_setup
-from delay_lqr_ros.core.ground_motion import episode_ground
 from delay_lqr_ros.core.lqr import design_gain
 from delay_lqr_ros.core.simulation import simulate
 from delay_lqr_ros.core.stability import delay_margin, spectral_radius
 
 T = 0.002
-
-
-@pytest.fixture(scope='module', autouse=True)
-def one_blas_thread():
-    with blas_single_threaded():
-        yield
-
-
-@pytest.fixture(scope='module')
-def setup():
-    return load_setup()
-
-
-@pytest.fixture(scope='module')
-def ground(setup):
-    return episode_ground(setup.record, setup.pga_g, setup.duration, T)
 
 
 @pytest.fixture(scope='module')
