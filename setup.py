@@ -33,11 +33,12 @@ setup(
     ],
     # rclpy and the message packages are ROS dependencies (package.xml): a ROS distro provides
     # them, and pip users get them from the PyPI wheels through the 'kilted' or 'jazzy' extra.
-    install_requires=['numpy', 'scipy', 'PyYAML', 'matplotlib', 'tqdm', 'threadpoolctl'],
+    install_requires=['numpy', 'scipy', 'PyYAML', 'matplotlib', 'tqdm', 'threadpoolctl', 'mcap'],
     extras_require={
         'kilted': ros_wheels('kilted'),
         'jazzy': ros_wheels('jazzy'),
-        'test': ['pytest', 'flake8', 'flake8-quotes', 'flake8-docstrings', 'hypothesis'],
+        'test': ['pytest', 'flake8', 'flake8-quotes', 'flake8-docstrings', 'hypothesis',
+                 'mcap-ros2-support', 'rosbags'],
     },
     zip_safe=False,
     entry_points={
