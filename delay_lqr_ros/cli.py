@@ -14,14 +14,22 @@ import csv
 import json
 import math
 import sys
+import warnings
 
 import numpy as np
 
 from . import experiments
 from .core.config import load_setup
+from .core.ground_motion import episode_samples
 from .core.lqr import design_gain, METHODS, weight_matrix
 from .core.stability import delay_margin
-from .experiments import ENGINES, episode_peaks
+from .experiments import ENGINES, episode_peaks, episode_run
+
+MAX_DELAY_PERIODS = 1000
+"""Longest delay the CLI takes, in sample periods (2 s at T = 2 ms): a gain, margin or
+stability map for more is refused rather than attempted."""
+MAX_GRID = 10_000
+"""Most delays of a ``sweep`` or of each axis of a ``map``."""
 
 
 class CliError(Exception):
@@ -58,13 +66,15 @@ def _positive(text):
 
 
 def _count(text):
-    """Parse a whole number >= 1."""
+    """Parse a whole number from 1 to MAX_GRID."""
     try:
         value = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f'expected a whole number, got {text!r}') from None
     if value < 1:
         raise argparse.ArgumentTypeError(f'expected a whole number >= 1, got {value}')
+    if value > MAX_GRID:
+        raise argparse.ArgumentTypeError(f'expected at most {MAX_GRID}, got {value}')
     return value
 
 
@@ -223,7 +233,29 @@ def setup_from_args(args):
         changes['delay'] = args.delay
     elif 'design_delay' in changes:
         changes['delay'] = changes['design_delay']
-    return setup.with_changes(**changes)
+    setup = setup.with_changes(**changes)
+    episode_samples(setup.duration, setup.sample_period)
+    _check_delays(setup, [setup.design_delay], '--design-delay')
+    _check_delays(setup, [setup.delay], '--delay')
+    return setup
+
+
+def _check_delays(setup, delays, what):
+    """Raise CliError unless every delay is at most MAX_DELAY_PERIODS sample periods."""
+    longest = MAX_DELAY_PERIODS * setup.sample_period
+    largest = max(delays, default=0.0)
+    if largest > longest * (1 + 1e-12):
+        raise CliError(f'{what}: expected delays up to {MAX_DELAY_PERIODS} sample periods '
+                       f'({longest:g} s at T = {setup.sample_period:g} s), got {largest:g} s')
+
+
+def _grid(setup, values, what):
+    """Return the delays FROM, TO, N of a ``map`` axis, within the CLI's limits."""
+    if values[2] > MAX_GRID:
+        raise CliError(f'{what}: expected at most {MAX_GRID} delays, got {values[2]:g}')
+    delays = experiments.sweep_delays(*values, what=what)
+    _check_delays(setup, delays, what)
+    return delays
 
 
 def _design(setup, method):
@@ -277,8 +309,19 @@ def _simulate(args, setup):
 
 
 def _run(args, setup):
-    peaks = peaks_json(episode_peaks(setup, not args.no_control, args.method, 'ros'))
-    return peaks if args.json else peak_table(peaks)
+    result = episode_run(setup, not args.no_control, args.method, 'ros')
+    output = {**peaks_json(result.peaks()), 'samples': result.samples, 'reason': result.reason,
+              'saturated_samples': result.saturated_samples,
+              'dropped': getattr(result, 'dropped', {})}
+    if args.json:
+        return output
+    limit = (f'force limit {setup.force_limit:g} N reached in {result.saturated_samples} '
+             'samples' if setup.force_limit else 'no force limit')
+    dropped = '; '.join(
+        f'{node} {topic} {reason} x{count}' for node, topics in output['dropped'].items()
+        for topic, reasons in topics.items() for reason, count in reasons.items())
+    return '\n'.join([peak_table(output), f'{result.samples} samples ({result.reason}), '
+                      f'{limit}; dropped messages: {dropped or "none"}'])
 
 
 def _deviation(ours, paper):
@@ -380,6 +423,7 @@ def _sweep(args, setup):
         start if args.start is None else args.start, stop if args.stop is None else args.stop,
         count if args.count is None else args.count, args.fractional, setup.sample_period,
         what='--from/--to/--count/--fractional')
+    _check_delays(setup, delays, '--to')
     with _progress_bar(args, setup.n_samples + len(delays), 'sweep') as bar:
         runs = experiments.delay_sweep(setup, delays, matched, args.method, bar.update)
     rows = [{'delay_s': float(x), 'peaks': peaks_json(p)} for x, p in zip(delays, runs)]
@@ -461,8 +505,8 @@ def _history(args, setup):
 
 
 def _map(args, setup):
-    designs = experiments.sweep_delays(*args.design_delays, what='--design-delays')
-    actuals = experiments.sweep_delays(*args.actual_delays, what='--actual-delays')
+    designs = _grid(setup, args.design_delays, '--design-delays')
+    actuals = _grid(setup, args.actual_delays, '--actual-delays')
     radius, margin = experiments.stability_map(setup, designs, actuals, args.method)
     if args.csv:
         _write_csv(args.csv, ['design_delay_s', 'actual_delay_s', 'spectral_radius',
@@ -487,13 +531,21 @@ def _map(args, setup):
 
 
 def main(argv=None):
-    """Run ``delay-lqr``; return the exit code."""
+    """Run ``delay-lqr``; return the exit code.
+
+    0 on success; 2, with one line on stderr, for arguments that cannot be
+    carried out (argparse's usage errors included) and for an episode that
+    failed (a ROS 2 peer that timed out).  Numerical warnings are not printed:
+    a result that is not finite is an error of its own.
+    """
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        setup = setup_from_args(args)
-        output = args.handler(args, setup)
-    except (CliError, ValueError) as exc:
+        with warnings.catch_warnings(), np.errstate(all='ignore'):
+            warnings.simplefilter('ignore', RuntimeWarning)
+            setup = setup_from_args(args)
+            output = args.handler(args, setup)
+    except (CliError, ValueError, TimeoutError) as exc:
         print(f'delay-lqr {args.command}: error: {exc}', file=sys.stderr)
         return 2
     print(json.dumps(output) if args.json else output)

@@ -95,14 +95,28 @@ def episode_peaks(setup, control=True, method='predictor', engine='core'):
     dict
         As ``SimulationResult.peaks()``.
     """
+    return episode_run(setup, control, method, engine).peaks()
+
+
+def episode_run(setup, control=True, method='predictor', engine='core'):
+    """Run one episode.
+
+    Parameters are those of :func:`episode_peaks`.
+
+    Returns
+    -------
+    core.simulation.SimulationResult or harness.EpisodeResult
+        The ROS engine's result also says how the episode ended (``reason``,
+        ``saturated_samples``, ``dropped``).
+    """
     if engine not in ENGINES:
         raise ExperimentError(f'engine: expected one of {ENGINES}, got {engine!r}')
     if engine == 'ros':
         # Keep DDS discovery on this host unless the user chose otherwise.
         os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
         from .harness import run_episode
-        return run_episode(setup, control=control).peaks()
-    return _core_run(setup, control, method).peaks()
+        return run_episode(setup, control=control)
+    return _core_run(setup, control, method)
 
 
 def _ground(setup):

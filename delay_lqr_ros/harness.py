@@ -1,8 +1,9 @@
-"""Run an episode through the four ROS 2 nodes in one process (lockstep sim time).
+"""Run an episode through the four ROS 2 nodes in one process (lockstep or real time).
 
 >>> from delay_lqr_ros.harness import run_episode
 >>> result = run_episode(design_delay=0.2, delay=0.2)      # the paper's set-up otherwise
 >>> result.peaks()                                          # like core SimulationResult.peaks()
+>>> run_episode(mode='realtime').realtime                   # wall clock: 8 s, and its timing
 
 The nodes share one executor and a private rclpy context; by default they
 live in a namespace of their own (``/delay_lqr_<pid>_<n>``, /clock included),
@@ -22,22 +23,25 @@ from .core.stability import spectral_radius
 from .nodes.controller import ControllerNode
 from .nodes.delay import DelayNode
 from .nodes.executor import make_executor
-from .nodes.params import controller_defaults, delay_defaults, plant_defaults
-from .nodes.params import recorder_defaults
+from .nodes.faults import PeerTimeoutError, RecordedEpisode
+from .nodes.params import controller_defaults, delay_defaults, LOCKSTEP, plant_defaults
+from .nodes.params import REALTIME, recorder_defaults
 from .nodes.plant import PlantNode
 from .nodes.recorder import RecorderNode
 from .nodes.recording import EpisodeResult
 
-__all__ = ['Episode', 'EpisodeResult', 'node_parameters', 'run_episode']
+__all__ = ['Episode', 'EpisodeResult', 'node_parameters', 'PeerTimeoutError', 'run_episode']
 
 HARNESS_STARTUP_DELAY = 0.05
 """Settle time [s] after the peers are matched (one process: matching is immediate)."""
+RECORDER_GRACE = 5.0
+"""Shortest wait [s] for the recorder once the plant has ended the episode."""
 
 _episodes = itertools.count()
 
 
 def node_parameters(setup, *, control=True, method='predictor', output_dir='',
-                    use_sim_time=True):
+                    use_sim_time=True, mode=LOCKSTEP, overrides=None):
     """Return the parameters of each node for a set-up.
 
     Parameters
@@ -53,6 +57,12 @@ def node_parameters(setup, *, control=True, method='predictor', output_dir='',
         Run the nodes on the plant's /clock (default, design.md section 4).  Their
         stamps come from the sample index, not from their clocks, so False gives
         the same results and saves a /clock callback per node and sample.
+    mode : {'lockstep', 'realtime'}
+        Time base of plant, delay and recorder; real time runs on the system
+        clock (``use_sim_time`` is then false).
+    overrides : dict, optional
+        Node name -> {parameter: value} on top of these, e.g.
+        ``{'plant': {'watchdog_timeout': 0.2}}``.
 
     Returns
     -------
@@ -61,13 +71,16 @@ def node_parameters(setup, *, control=True, method='predictor', output_dir='',
     """
     values = {
         'plant': {**plant_defaults(setup), 'wait_for_recorder': True,
-                  'startup_delay': HARNESS_STARTUP_DELAY},
+                  'startup_delay': HARNESS_STARTUP_DELAY, 'mode': mode},
         'controller': {**controller_defaults(setup), 'gain_method': method,
                        'enabled': bool(control)},
-        'delay': delay_defaults(setup),
-        'recorder': {**recorder_defaults(setup), 'output_dir': str(output_dir)},
+        'delay': {**delay_defaults(setup), 'mode': mode},
+        'recorder': {**recorder_defaults(setup), 'output_dir': str(output_dir), 'mode': mode},
     }
-    return {node: [Parameter('use_sim_time', value=bool(use_sim_time))]
+    for node, node_values in (overrides or {}).items():
+        values[node].update(node_values)
+    use_sim_time = bool(use_sim_time) and mode != REALTIME
+    return {node: [Parameter('use_sim_time', value=use_sim_time)]
             + [Parameter(name, value=value) for name, value in node_values.items()]
             for node, node_values in values.items()}
 
@@ -93,16 +106,27 @@ class Episode:
         Recorder output directory; '' writes nothing.
     use_sim_time : bool
         Run the nodes on the plant's /clock (default; False: same results, faster).
+    mode : {'lockstep', 'realtime'}
+        Real time: the plant ticks at 1/T of wall time (an 8 s episode takes 8 s).
+    overrides : dict, optional
+        Node name -> {parameter: value} on top of the set-up's.
 
     Attributes
     ----------
     plant, controller, delay, recorder : rclpy.node.Node
     context : rclpy.context.Context
     executor : rclpy.executors.Executor
+    parameters : dict
+        Node name -> the parameters the episode's nodes are made with.
+    node_options : dict
+        Keyword arguments (context, namespace, remapping) of the episode's nodes:
+        ``ControllerNode(parameter_overrides=episode.parameters['controller'],
+        **episode.node_options)`` makes another controller for this episode.
     """
 
     def __init__(self, setup, *, control=True, method='predictor', executor=None,
-                 namespace=None, output_dir='', use_sim_time=True):
+                 namespace=None, output_dir='', use_sim_time=True, mode=LOCKSTEP,
+                 overrides=None):
         self.setup = setup
         if namespace is None:
             namespace = f'/delay_lqr_{os.getpid()}_{next(_episodes)}'
@@ -110,13 +134,16 @@ class Episode:
         self.context = Context()
         self.context.init(args=[])
         self._nodes = []
+        self._removed = []
         try:
             self.executor = make_executor(executor, context=self.context)
-            parameters = node_parameters(setup, control=control, method=method,
-                                         output_dir=output_dir, use_sim_time=use_sim_time)
+            self.parameters = parameters = node_parameters(
+                setup, control=control, method=method, output_dir=output_dir,
+                use_sim_time=use_sim_time, mode=mode, overrides=overrides)
             # /clock is private too: the nodes' sim time follows this episode's plant only.
-            options = {'context': self.context, 'namespace': namespace,
-                       'cli_args': ['--ros-args', '-r', '/clock:=clock']}
+            self.node_options = options = {
+                'context': self.context, 'namespace': namespace,
+                'cli_args': ['--ros-args', '-r', '/clock:=clock']}
             self.recorder = self.add_node(RecorderNode(
                 parameter_overrides=parameters['recorder'], **options))
             self.delay = self.add_node(DelayNode(
@@ -135,6 +162,25 @@ class Episode:
         self.executor.add_node(node)
         return node
 
+    def remove_node(self, node):
+        """Stop spinning ``node`` (a node failing mid-episode); it is destroyed on close.
+
+        The executor may still run the callbacks of events that came in
+        before, so the node stays alive (silent) until the episode closes.
+        """
+        self.executor.remove_node(node)
+        self._nodes.remove(node)
+        self._removed.append(node)
+
+    def spin_until(self, condition, timeout=60.0):
+        """Spin until ``condition()`` is true; return False if ``timeout`` [s] passed first."""
+        deadline = time.monotonic() + timeout
+        while not condition():
+            if time.monotonic() > deadline or not self.context.ok():
+                return False
+            self.executor.spin_once(timeout_sec=0.05)
+        return True
+
     def run(self, timeout=60.0):
         """Spin until the recorder has the whole episode.
 
@@ -147,15 +193,23 @@ class Episode:
         -------
         EpisodeResult
             ``stable`` and ``spectral_radius`` as in core.simulation.simulate,
-            for the design and delay in use at the end; ``wall_time`` [s].
+            for the design and delay in use at the end; ``wall_time`` [s];
+            ``dropped``: the messages each node dropped (see nodes.faults).
 
         Raises
         ------
+        nodes.faults.PeerTimeoutError
+            If the plant ended the episode because a peer was missing or did
+            not answer (its message says which).
         TimeoutError
             If the episode is not over within ``timeout``.
         """
         start = time.perf_counter()
-        self.executor.spin_until_future_complete(self.recorder.done, timeout_sec=timeout)
+        self.executor.spin_until_future_complete(self.plant.done, timeout_sec=timeout)
+        if self.plant.error is not None:
+            raise PeerTimeoutError(self.plant.error)
+        remaining = max(timeout - (time.perf_counter() - start), RECORDER_GRACE)
+        self.executor.spin_until_future_complete(self.recorder.done, timeout_sec=remaining)
         wall_time = time.perf_counter() - start
         if not self.recorder.done.done():
             if not self.context.ok():
@@ -167,17 +221,26 @@ class Episode:
         design = self.controller.design
         rho = 0.0 if design is None else spectral_radius(
             self.setup.building, self.setup.sample_period, design, self.delay.delay)
+        faults = {'dropped': self.dropped} if isinstance(result, RecordedEpisode) else {}
         return replace(result, stable=result.diverged_at is None and rho < 1.0,
-                       spectral_radius=rho, wall_time=wall_time)
+                       spectral_radius=rho, wall_time=wall_time, **faults)
+
+    @property
+    def dropped(self):
+        """Messages dropped so far, ``{node: {topic: {reason: count}}}`` (nodes with drops)."""
+        nodes = {'plant': self.plant, 'controller': self.controller, 'delay': self.delay,
+                 'recorder': self.recorder}
+        return {name: node.dropped for name, node in nodes.items() if node.dropped}
 
     def close(self):
         """Destroy the nodes and shut the context down."""
         executor = getattr(self, 'executor', None)
         if executor is not None:
             executor.shutdown()
-        for node in self._nodes:
+        for node in self._nodes + self._removed:
             node.destroy_node()
         self._nodes = []
+        self._removed = []
         self.context.try_shutdown()
 
     def __enter__(self):
@@ -188,8 +251,9 @@ class Episode:
 
 
 def run_episode(setup=None, *, control=True, method='predictor', executor=None, timeout=60.0,
-                namespace=None, output_dir='', use_sim_time=True, **changes):
-    """Run one lockstep episode through the plant, controller, delay and recorder nodes.
+                namespace=None, output_dir='', use_sim_time=True, mode=LOCKSTEP, overrides=None,
+                **changes):
+    """Run one episode through the plant, controller, delay and recorder nodes.
 
     Parameters
     ----------
@@ -210,6 +274,10 @@ def run_episode(setup=None, *, control=True, method='predictor', executor=None, 
         If set, the recorder writes summary.json and histories.csv there.
     use_sim_time : bool
         Run the nodes on the plant's /clock (default; False: same results, faster).
+    mode : {'lockstep', 'realtime'}
+        'realtime': on the wall clock at 1/T (the episode takes its duration).
+    overrides : dict, optional
+        Node name -> {parameter: value} on top of the set-up's.
     **changes
         Setup fields to replace, e.g. ``design_delay=0.2, delay=0.2, record='x.AT2'``.
 
@@ -219,12 +287,13 @@ def run_episode(setup=None, *, control=True, method='predictor', executor=None, 
         Histories at kT, k = 0..N-1 (time (N,), drift, drift_velocity, accel
         (N, n), command, applied (N, r), ground (N,)), ``peaks()`` like the
         core's, ``stable``, ``diverged_at``, ``spectral_radius``, ``reason``,
-        ``saturated_samples``, ``wall_time``.
+        ``saturated_samples``, ``wall_time``, ``dropped`` (lockstep); in real-time mode a
+        ``nodes.timing.RealtimeResult`` whose ``realtime`` dict has the timing.
     """
     setup = load_setup() if setup is None else setup
     if changes:
         setup = setup.with_changes(**changes)
     with Episode(setup, control=control, method=method, executor=executor,
                  namespace=namespace, output_dir=output_dir,
-                 use_sim_time=use_sim_time) as episode:
+                 use_sim_time=use_sim_time, mode=mode, overrides=overrides) as episode:
         return episode.run(timeout)

@@ -1,7 +1,20 @@
-"""The four nodes as separate processes (what ros2 run starts) reproduce the core simulation.
+"""The four nodes as separate processes reproduce the core simulation, however they are started.
 
-Started all at once, in any order: the plant waits until its peers are matched, so no
-sample is lost to DDS discovery, and the recorder writes the episode's files.
+Three ways to start a node, each a separate process per node, started all at once and in any
+order (the plant waits until its peers are matched, so no sample is lost to DDS discovery):
+
+- ``python -m delay_lqr_ros.nodes.<node>`` from the source tree;
+- the ``plant``, ``controller``, ``delay`` and ``recorder`` console scripts of a pip install (in
+  the environment's scripts directory);
+- the executables of a colcon install, ``<prefix>/lib/delay_lqr_ros/<node>``: what
+  ``ros2 run delay_lqr_ros <node>`` starts (``DELAY_LQR_COLCON_PREFIX`` names the prefix).
+
+Each is given the paper's params file (the installed one for the installs) and ``-p``
+overrides.  A plain ``-p name:=value`` applies to every node, and a key that the params file sets
+for a node by name wins over it, so it serves only for a key the file does not set per node
+(``wait_for_recorder``); a key the file sets per node is overridden for that node with
+``-p node:name:=value`` (``-p plant:duration:=1.0``).  The recorder's summary, histories and bag
+must equal the core simulation of the same set-up.
 """
 
 import json
@@ -10,6 +23,7 @@ import pathlib
 import signal
 import subprocess
 import sys
+import sysconfig
 import time
 
 import numpy as np
@@ -24,56 +38,121 @@ from delay_lqr_ros.core.config import default_config_path, load_setup  # noqa: E
 from delay_lqr_ros.core.ground_motion import episode_ground  # noqa: E402
 from delay_lqr_ros.core.lqr import design_gain  # noqa: E402
 from delay_lqr_ros.core.simulation import simulate  # noqa: E402
+from delay_lqr_ros.harness import run_episode  # noqa: E402
+from delay_lqr_ros.nodes.recording import BAG_DIR, HISTORIES_FILE, SUMMARY_FILE  # noqa: E402
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
+PACKAGE = 'delay_lqr_ros'
 NODES = ('recorder', 'delay', 'plant', 'controller')
+REQUIRE_INSTALLED = os.environ.get('DELAY_LQR_REQUIRE_INSTALLED') == '1'
+COLCON_PREFIX = os.environ.get('DELAY_LQR_COLCON_PREFIX')
+DURATION = 1.0
+DELAY = 0.159
+TIMEOUT = 90.0
+LOOP_TOPICS = ('state', 'floor_acceleration', 'ground_acceleration', 'actuator_command',
+               'applied_force')
 
 
-@pytest.fixture
-def params_file(tmp_path):
-    """Write the paper set-up with a 1 s episode, lambda = 0.159 s and recorder files."""
-    document = yaml.safe_load(default_config_path().read_text())
-    document['plant']['ros__parameters'].update(duration=1.0, wait_for_recorder=True)
-    document['controller']['ros__parameters']['design_delay'] = 0.159
-    document['delay']['ros__parameters']['delay'] = 0.159
-    document['recorder']['ros__parameters']['output_dir'] = str(tmp_path / 'out')
-    path = tmp_path / 'params.yaml'
-    path.write_text(yaml.safe_dump(document))
-    return path
+@pytest.fixture(scope='module')
+def reference():
+    """Return the core simulation and the in-process run of the episode (1 s, 0.159 s)."""
+    setup = load_setup()
+    ground = episode_ground(setup.record, setup.pga_g, DURATION, setup.sample_period)
+    design = design_gain(setup.building, setup.sample_period, setup.q, setup.r, DELAY)
+    return (simulate(setup.building, setup.sample_period, ground, design, DELAY),
+            run_episode(setup, duration=DURATION, design_delay=DELAY, delay=DELAY))
 
 
-def test_separate_processes_equal_the_core_simulation(params_file, tmp_path, subprocess_env):
-    env = dict(subprocess_env)
-    env['PYTHONPATH'] = os.pathsep.join(filter(None, [str(ROOT), env.get('PYTHONPATH')]))
+def without_source_tree(env):
+    """Drop the checkout from PYTHONPATH, so a child runs the installed package."""
+    entries = [entry for entry in env.get('PYTHONPATH', '').split(os.pathsep)
+               if entry and not pathlib.Path(entry).resolve().is_relative_to(ROOT)]
+    return {**env, 'PYTHONPATH': os.pathsep.join(entries)}
+
+
+def run_nodes(command, params_file, env, out):
+    """Start the four nodes as ``command(node) + ROS arguments`` and wait for the recorder.
+
+    The episode: 1 s, lambda = 0.159 s, the recorder's files in ``out``.  Returns the
+    recorder's summary once its last file (the bag metadata) is written; every node must then
+    stop with status 0 on SIGINT.
+    """
+    ros_args = ['--ros-args', '--params-file', str(params_file),
+                '-p', 'wait_for_recorder:=true', '-p', f'plant:duration:={DURATION}',
+                '-p', f'controller:design_delay:={DELAY}', '-p', f'delay:delay:={DELAY}',
+                '-p', f'recorder:output_dir:={out}']
     processes = {
-        name: subprocess.Popen(
-            [sys.executable, '-m', f'delay_lqr_ros.nodes.{name}', '--ros-args', '--params-file',
-             str(params_file)],
-            env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        name: subprocess.Popen(command(name) + ros_args, env=env, stdout=subprocess.PIPE,
+                               stderr=subprocess.STDOUT, text=True)
         for name in NODES}
-    summary_path = tmp_path / 'out' / 'summary.json'
+    last_file = out / BAG_DIR / 'metadata.yaml'
     try:
-        deadline = time.monotonic() + 90.0
-        while not summary_path.exists() and time.monotonic() < deadline:
-            assert all(p.poll() is None for p in processes.values()), 'a node exited early'
+        deadline = time.monotonic() + TIMEOUT
+        while not last_file.exists() and time.monotonic() < deadline:
+            if any(p.poll() is not None for p in processes.values()):
+                break
             time.sleep(0.2)
-        time.sleep(0.5)  # histories.csv is written right after summary.json
+        time.sleep(0.5)  # metadata.yaml may be being written
     finally:
         for process in processes.values():
-            process.send_signal(signal.SIGINT)
+            if process.poll() is None:
+                process.send_signal(signal.SIGINT)
         logs = {name: p.communicate(timeout=30)[0] for name, p in processes.items()}
-    assert summary_path.exists(), logs
+    assert last_file.exists(), logs
     assert {name: p.returncode for name, p in processes.items()} == dict.fromkeys(NODES, 0), logs
+    return json.loads((out / SUMMARY_FILE).read_text())
 
-    setup = load_setup()
-    ground = episode_ground(setup.record, setup.pga_g, 1.0, setup.sample_period)
-    design = design_gain(setup.building, setup.sample_period, setup.q, setup.r, 0.159)
-    ref = simulate(setup.building, setup.sample_period, ground, design, 0.159)
-    summary = json.loads(summary_path.read_text())
+
+def check_episode(summary, out, reference):
+    """Compare the recorder's files with the core simulation and the in-process run."""
+    core, in_process = reference
     assert summary['samples'] == 500 and summary['reason'] == 'completed'
-    np.testing.assert_allclose(summary['drift_m'], ref.peaks()['drift_m'], rtol=1e-9)
-    np.testing.assert_allclose(summary['accel_m_s2'], ref.peaks()['accel_m_s2'], rtol=1e-9)
-    assert summary['force_N'] == pytest.approx(ref.peaks()['force_N'], rel=1e-9)
-    table = np.loadtxt(tmp_path / 'out' / 'histories.csv', delimiter=',', skiprows=1)
-    np.testing.assert_allclose(table[:, 11], ref.command[:, 0], rtol=0,
-                               atol=1e-9 * np.max(np.abs(ref.command)))
+    for peaks, rtol in ((core.peaks(), 1e-9), (in_process.peaks(), 1e-12)):
+        np.testing.assert_allclose(summary['drift_m'], peaks['drift_m'], rtol=rtol)
+        np.testing.assert_allclose(summary['accel_m_s2'], peaks['accel_m_s2'], rtol=rtol)
+        assert summary['force_N'] == pytest.approx(peaks['force_N'], rel=rtol)
+    table = np.loadtxt(out / HISTORIES_FILE, delimiter=',', skiprows=1)
+    np.testing.assert_allclose(table[:, 11], core.command[:, 0], rtol=0,
+                               atol=1e-9 * np.max(np.abs(core.command)))
+    bag = yaml.safe_load((out / BAG_DIR / 'metadata.yaml').read_text())[
+        'rosbag2_bagfile_information']
+    assert {t['topic_metadata']['name']: t['message_count']
+            for t in bag['topics_with_message_count']} == {
+        **{f'/{topic}': 500 for topic in LOOP_TOPICS}, '/episode_end': 1}
+
+
+def installed_or_skip(reason):
+    """Skip for a missing install, or fail when an install is required and none is tested."""
+    if REQUIRE_INSTALLED and not COLCON_PREFIX:
+        pytest.fail('DELAY_LQR_REQUIRE_INSTALLED=1 but ' + reason)
+    pytest.skip(reason)
+
+
+def test_source_tree_modules(tmp_path, subprocess_env, reference):
+    env = dict(subprocess_env)
+    env['PYTHONPATH'] = os.pathsep.join(filter(None, [str(ROOT), env.get('PYTHONPATH')]))
+    summary = run_nodes(lambda name: [sys.executable, '-m', f'{PACKAGE}.nodes.{name}'],
+                        default_config_path(), env, tmp_path / 'out')
+    check_episode(summary, tmp_path / 'out', reference)
+
+
+def test_pip_console_scripts(tmp_path, subprocess_env, reference):
+    scripts = pathlib.Path(sysconfig.get_path('scripts'))
+    params_file = pathlib.Path(sysconfig.get_path('data')) / 'share' / PACKAGE / 'config' / (
+        'paper.yaml')
+    missing = [name for name in NODES if not (scripts / name).is_file()]
+    if missing or not params_file.is_file():
+        installed_or_skip(f'{PACKAGE} is not pip-installed in {sys.prefix} (no '
+                          f"{', '.join(str(scripts / name) for name in missing) or params_file})")
+    summary = run_nodes(lambda name: [str(scripts / name)], params_file,
+                        without_source_tree(subprocess_env), tmp_path / 'out')
+    check_episode(summary, tmp_path / 'out', reference)
+
+
+@pytest.mark.skipif(not COLCON_PREFIX, reason='DELAY_LQR_COLCON_PREFIX is not set')
+def test_colcon_executables(tmp_path, subprocess_env, reference):
+    prefix = pathlib.Path(COLCON_PREFIX)
+    summary = run_nodes(lambda name: [str(prefix / 'lib' / PACKAGE / name)],
+                        prefix / 'share' / PACKAGE / 'config' / 'paper.yaml',
+                        without_source_tree(subprocess_env), tmp_path / 'out')
+    check_episode(summary, tmp_path / 'out', reference)

@@ -82,7 +82,8 @@ def test_descriptors_mark_read_only_and_dynamic_typing():
     assert params.descriptor(SPECS['delay']).read_only is False
     assert params.descriptor(SPECS['max_delay']).read_only is True
     assert params.descriptor(SPECS['design_delay']).description.endswith('(live)')
-    assert not params.descriptor(SPECS['enabled']).dynamic_typing
+    # Every type is checked by coerce(), whose reason names the parameter (rclpy's does not).
+    assert params.descriptor(SPECS['enabled']).dynamic_typing
 
 
 def test_defaults_are_the_bundled_paper_yaml(setup):

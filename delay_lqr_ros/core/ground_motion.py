@@ -48,6 +48,8 @@ _AT2_UNITS = re.compile(r'UNITS\s+OF\s+(.+?)\s*$', re.IGNORECASE)
 _AT2_NPTS_DT_HELP = "'NPTS=<int>, DT=<float> SEC' (or '<int> <float> NPTS, DT')"
 # Relative tolerance for "this time falls on a sample" (0.086 / 0.002 = 42.99999999999999).
 _GRID_RTOL = 1e-9
+MAX_EPISODE_SAMPLES = 1_000_000
+"""Most samples N of one episode (2000 s at T = 2 ms): a longer one is refused, not attempted."""
 
 
 class GroundMotionError(ValueError):
@@ -329,6 +331,42 @@ def load_record(name_or_path, units=None):
         f"({', '.join(bundled_records())}) or a path ending in .AT2 or .csv")
 
 
+def episode_samples(duration, T):
+    """Return the number of samples N of an episode, checking its length.
+
+    Parameters
+    ----------
+    duration : float
+        Episode length [s], > 0 and a multiple of T (within 1e-9 relative), at most
+        MAX_EPISODE_SAMPLES periods.
+    T : float
+        Sample period [s], > 0.
+
+    Returns
+    -------
+    int
+        N = round(duration / T).
+
+    Raises
+    ------
+    GroundMotionError
+        For non-positive arguments, too long an episode or one that is not a multiple of T.
+    """
+    T = _positive('sample period T [s]', T)
+    duration = _positive('episode duration [s]', duration)
+    if not duration / T <= MAX_EPISODE_SAMPLES + 0.5:
+        raise GroundMotionError(
+            f'episode duration: expected at most {MAX_EPISODE_SAMPLES} samples '
+            f'({MAX_EPISODE_SAMPLES * T:g} s at T={T:g} s), got {duration:g} s '
+            f'({duration / T:.6g} samples)')
+    n = round(duration / T)
+    if n < 1 or abs(n * T - duration) > _GRID_RTOL * duration:
+        raise GroundMotionError(
+            f'episode duration: expected a multiple of the sample period T={T:g} s, got '
+            f'{duration:g} s ({duration / T:.9g} periods)')
+    return n
+
+
 def episode_ground(record, pga_g, duration, T):
     """Return the ground acceleration of one episode, sampled at the controller period.
 
@@ -344,7 +382,8 @@ def episode_ground(record, pga_g, duration, T):
     pga_g : float
         Target peak ground acceleration [g], > 0.
     duration : float
-        Episode length [s], > 0 and a multiple of T (within 1e-9 relative).
+        Episode length [s], > 0 and a multiple of T (within 1e-9 relative), at most
+        MAX_EPISODE_SAMPLES periods.
     T : float
         Sample period [s], > 0.
 
@@ -359,13 +398,8 @@ def episode_ground(record, pga_g, duration, T):
         For a bad record, non-positive arguments, a duration that is not a multiple of T, or
         a record that is zero over [0, duration].
     """
-    T = _positive('sample period T [s]', T)
-    duration = _positive('episode duration [s]', duration)
-    n = round(duration / T)
-    if n < 1 or abs(n * T - duration) > _GRID_RTOL * duration:
-        raise GroundMotionError(
-            f'episode duration: expected a multiple of the sample period T={T:g} s, got '
-            f'{duration:g} s ({duration / T:.9g} periods)')
+    n = episode_samples(duration, T)
+    T, duration = float(T), float(duration)
     motion = record if isinstance(record, GroundMotion) else load_record(record)
     window = motion.truncated(duration).acceleration
     peak = max(float(np.max(np.abs(window))), abs(float(motion.sampled(duration, 1)[1])))

@@ -74,7 +74,8 @@ def check_weights(q, r, n_state, n_input):
         scale = max(np.max(np.abs(mat)), np.finfo(float).tiny)
         if np.max(np.abs(mat - mat.T)) > 1e-12 * scale:
             raise WeightError(f'{name}: must be symmetric')
-        smallest = np.min(np.linalg.eigvalsh((mat + mat.T) / 2))
+        # Scaled first: (mat + mat.T) / 2 itself would overflow for entries near 1.8e308.
+        smallest = scale * np.min(np.linalg.eigvalsh((mat / scale + mat.T / scale) / 2))
         if definite and smallest <= 0:
             raise WeightError(f'{name}: must be positive definite (smallest eigenvalue '
                               f'{smallest:.3g})')
@@ -112,8 +113,13 @@ def dlqr(f, g, q, r):
     S : ndarray, shape (N, N)
     """
     _check_stabilizable(f, g)
-    s = solve_discrete_are(f, g, q, r)
-    k = np.linalg.solve(r + g.T @ s @ g, g.T @ s @ f)
+    try:
+        s = solve_discrete_are(f, g, q, r)
+        k = np.linalg.solve(r + g.T @ s @ g, g.T @ s @ f)
+    except np.linalg.LinAlgError as exc:
+        raise WeightError(f'Q, R: no finite LQR solution for these weights ({exc})') from None
+    if not (np.all(np.isfinite(k)) and np.all(np.isfinite(s))):
+        raise WeightError('Q, R: no finite LQR solution for these weights (gain not finite)')
     return k, s
 
 

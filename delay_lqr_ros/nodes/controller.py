@@ -10,6 +10,10 @@ refuses the change with the reason); the new gain is used from the next state
 sample on, with the history of the commands really issued.  ``enabled: false``
 commands zero force (the uncontrolled building), and those zeros are the
 history a later design starts from.
+
+A state it cannot use (malformed, a repeated or earlier stamp) is dropped and
+counted (see :mod:`.faults`) and gets no command; a command that would not
+be finite is replaced by zero force.  It never publishes a non-finite force.
 """
 
 import numpy as np
@@ -18,7 +22,8 @@ from sensor_msgs.msg import JointState
 
 from . import topics
 from .executor import spin_node
-from .messages import force_message, MessageError, read_state
+from .faults import InputGuard
+from .messages import force_message, read_state
 from .params import (
     check_controller, CONTROLLER_SPECS, controller_defaults, DESIGN_PARAMETERS,
     ParameterSet)
@@ -35,11 +40,17 @@ class ControllerNode(Node):
             JointState, topics.ACTUATOR_COMMAND, topics.LOOP_QOS)
         self._law = None
         self._pending = None
+        self._guard = InputGuard(self.get_logger())
         self._params = ParameterSet(
             self, CONTROLLER_SPECS, controller_defaults(), check_controller,
             self._configure)
         self._state_sub = self.create_subscription(
             JointState, topics.STATE, self._on_state, topics.LOOP_QOS)
+
+    @property
+    def dropped(self):
+        """States dropped so far, ``{'state': {reason: count}}``."""
+        return self._guard.dropped
 
     @property
     def design(self):
@@ -72,11 +83,10 @@ class ControllerNode(Node):
             f'L1 = {np.array2string(design.gain[:, :2 * self._n], precision=5)}')
 
     def _on_state(self, msg):
-        try:
-            stamp, z = read_state(msg, self._n)
-        except MessageError as error:
-            self.get_logger().error(f'{error}: no command')
+        sample = self._guard.read(topics.STATE, self._read_state, msg)
+        if sample is None:
             return
+        stamp, z = sample
         if self._pending is not None:
             self._active, self._pending = self._pending, None
             self._law.retune(self._law_design(self._active))
@@ -87,6 +97,9 @@ class ControllerNode(Node):
             self.get_logger().error(f'{error}: commanding zero force')
             u = np.zeros(self._r)
         self._command_pub.publish(force_message(stamp, u))
+
+    def _read_state(self, msg):
+        return read_state(msg, self._n)
 
 
 def main(args=None):

@@ -9,16 +9,33 @@ cannot make a force overtake an earlier one.
 Lockstep sim time: the force is forwarded at once; the plant switches to it at
 the instant its stamp says.  A change of ``delay`` applies to the commands
 received from then on.
+
+A command it cannot use (malformed, a repeated or earlier stamp; see
+:mod:`.faults`) is dropped and counted, so the forces it forwards are stamped
+in order and finite.
+
+Real-time mode (``mode: realtime``): the node holds each command until kT +
+lambda of ROS time (the system clock), on a timer re-armed for the next
+release, and then publishes it stamped with the instant it really released
+it.  A command that arrives after its release time (a loop slower than
+lambda) goes at once.  At most max_delay / T + ``schedule.RELEASE_MARGIN``
+commands wait; a command beyond that is dropped and logged.
 """
 
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from . import topics
 from .executor import spin_node
-from .messages import set_stamp, stamp_ns
-from .params import check_delay, DELAY_SPECS, delay_defaults, ParameterSet
+from .faults import InputGuard
+from .messages import read_force, set_stamp, stamp_ns
+from .params import check_delay, DELAY_SPECS, delay_defaults, ParameterSet, REALTIME
+from .schedule import ReleaseQueue
 from ..core.discretization import decompose_delay
+
+MIN_WAIT_NS = 1000
+"""Shortest wait [ns] the release timer is armed for (a command already due goes next)."""
 
 
 class DelayNode(Node):
@@ -29,8 +46,16 @@ class DelayNode(Node):
         self._applied_pub = self.create_publisher(
             JointState, topics.APPLIED_FORCE, topics.LOOP_QOS)
         self._last_ns = None
+        self._queue = None
+        self._guard = InputGuard(self.get_logger())
         self._params = ParameterSet(
             self, DELAY_SPECS, delay_defaults(), check_delay, self._configure)
+        if self._config.mode == REALTIME:
+            self._queue = ReleaseQueue(self._config.capacity)
+            self._wall = Clock(clock_type=ClockType.SYSTEM_TIME)
+            self._release_timer = self.create_timer(
+                self._config.common.sample_period, self._release, clock=self._wall,
+                autostart=False)
         self._command_sub = self.create_subscription(
             JointState, topics.ACTUATOR_COMMAND, self._on_command, topics.LOOP_QOS)
 
@@ -44,13 +69,59 @@ class DelayNode(Node):
         l, mbar = decompose_delay(config.delay, config.common.sample_period)
         self.get_logger().info(f'delay {config.delay:g} s = {l} T - {mbar:g} s')
 
+    @property
+    def dropped(self):
+        """Commands dropped so far, ``{'actuator_command': {reason: count}}`` (see .faults)."""
+        return self._guard.dropped
+
     def _on_command(self, msg):
+        r = self._config.common.building.r
+        if self._guard.read(topics.ACTUATOR_COMMAND,
+                            lambda m: read_force(m, r, topics.ACTUATOR_COMMAND), msg) is None:
+            return
+        if self._queue is not None:
+            self._hold(msg)
+            return
         out_ns = stamp_ns(msg.header.stamp) + self._config.delay_ns
         if self._last_ns is not None and out_ns < self._last_ns:
             out_ns = self._last_ns
         self._last_ns = out_ns
         set_stamp(msg, out_ns)
         self._applied_pub.publish(msg)
+
+    def _hold(self, msg):
+        """Queue a real-time command for release at its stamp + lambda."""
+        idle = not len(self._queue)
+        if not self._queue.push(stamp_ns(msg.header.stamp) + self._config.delay_ns, msg):
+            self._guard.drop(
+                topics.ACTUATOR_COMMAND, 'queue_full',
+                f'{topics.ACTUATOR_COMMAND}: {self._queue.capacity} commands already wait for '
+                f'release (command stamped {stamp_ns(msg.header.stamp)} ns)')
+            return
+        now = self._wall.now().nanoseconds
+        # A first command arms the timer; a head overdue by a period re-arms it, in case the
+        # release timer missed its call.
+        if idle or now - self._queue.next_release > self._config.common.period_ns:
+            self._arm(now)
+
+    def _release(self):
+        """Publish every command whose release time has come, stamped with the release instant."""
+        now = self._wall.now().nanoseconds
+        for msg in self._queue.due(now):
+            out_ns = now if self._last_ns is None else max(now, self._last_ns)
+            self._last_ns = out_ns
+            set_stamp(msg, out_ns)
+            self._applied_pub.publish(msg)
+        self._arm(now)
+
+    def _arm(self, now):
+        """Make the release timer fire at the next release time (or stop it when none waits)."""
+        release = self._queue.next_release
+        if release is None:
+            self._release_timer.cancel()
+            return
+        self._release_timer.timer_period_ns = max(release - now, MIN_WAIT_NS)
+        self._release_timer.reset()
 
 
 def main(args=None):

@@ -31,7 +31,17 @@ GROUND_FRAME = 'ground'
 
 
 class MessageError(ValueError):
-    """A message that does not fit the building (wrong size, names or values)."""
+    """A message that does not fit the building (wrong size, names or values).
+
+    Attributes
+    ----------
+    reason : str
+        What is wrong, in one word: 'length', 'names', 'nan' or 'inf'.
+    """
+
+    def __init__(self, message, reason):
+        super().__init__(message)
+        self.reason = reason
 
 
 @lru_cache(maxsize=None)
@@ -73,12 +83,20 @@ def _values(msg, field, expected_names, topic):
     values = np.array(getattr(msg, field), dtype=float)
     if values.shape != (len(expected_names),):
         raise MessageError(
-            f'{topic}: expected {len(expected_names)} {field} values, got {values.size}')
+            f'{topic}: expected {len(expected_names)} {field} values, got {values.size}',
+            'length')
     if msg.name and msg.name != expected_names:
-        raise MessageError(f'{topic}: expected names {expected_names}, got {list(msg.name)}')
+        raise MessageError(f'{topic}: expected names {expected_names}, got {list(msg.name)}',
+                           'names')
     if not np.isfinite(values).all():
-        raise MessageError(f'{topic}: {field} values must be finite, got {values.tolist()}')
+        raise MessageError(f'{topic}: {field} values must be finite, got {values.tolist()}',
+                           _non_finite(values))
     return values
+
+
+def _non_finite(values):
+    """Return 'nan' if any value is NaN, else 'inf'."""
+    return 'nan' if np.isnan(values).any() else 'inf'
 
 
 def state_message(time_ns, z):
@@ -187,5 +205,6 @@ def read_ground(msg):
     """Return (stamp [ns], ground acceleration [m/s^2]) of a ground accelerometer message."""
     value = msg.linear_acceleration.x
     if not np.isfinite(value):
-        raise MessageError(f'ground_acceleration: value must be finite, got {value}')
+        raise MessageError(f'ground_acceleration: value must be finite, got {value}',
+                           _non_finite(np.array([value])))
     return stamp_ns(msg.header.stamp), value

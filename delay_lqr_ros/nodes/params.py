@@ -6,9 +6,10 @@ turns a complete set of values into what the node runs with (or raises a
 ``ValueError`` whose message is the reason given to ``ros2 param set``).
 
 A double parameter also accepts an integer (``ros2 param set /delay delay 0``
-sends integer 0) and a double array an integer array: those parameters are
-declared with ``dynamic_typing`` and converted here, so any other type is
-refused with a reason instead.
+sends integer 0) and a double array an integer array.  Every parameter is
+declared with ``dynamic_typing`` and its type checked here, so a value of any
+other type is refused with a reason that names the parameter (rclpy's own type
+check does not name it).
 """
 
 from dataclasses import dataclass
@@ -17,8 +18,9 @@ import numbers
 
 import numpy as np
 from rcl_interfaces.msg import (
-    FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType, SetParametersResult)
+    FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult)
 
+from .schedule import RELEASE_MARGIN, WATCHDOG_ACTIONS
 from ..core.config import load_setup
 from ..core.discretization import decompose_delay, NS_PER_S, seconds_to_ns
 from ..core.ground_motion import bundled_records, episode_ground, load_record
@@ -31,14 +33,19 @@ INTEGER_ARRAY = 'integer_array'
 STRING = 'string'
 BOOL = 'bool'
 
-_STATIC_TYPES = {
-    INTEGER_ARRAY: ParameterType.PARAMETER_INTEGER_ARRAY,
-    STRING: ParameterType.PARAMETER_STRING,
-    BOOL: ParameterType.PARAMETER_BOOL,
-}
-
 DEFAULT_MAX_DELAY = 1.0
 """Default of ``max_delay`` and ``max_design_delay`` [s]."""
+DEFAULT_STARTUP_TIMEOUT = 30.0
+"""Default of the plant's ``startup_timeout`` [s, wall clock]."""
+DEFAULT_PEER_TIMEOUT = 5.0
+"""Default of the plant's ``peer_timeout`` [s, wall clock]."""
+
+DEFAULT_WATCHDOG_TIMEOUT = 0.05
+"""Default of the plant's ``watchdog_timeout`` [s, wall clock; real-time mode]."""
+
+LOCKSTEP = 'lockstep'
+REALTIME = 'realtime'
+MODES = (LOCKSTEP, REALTIME)
 
 
 class ParameterError(ValueError):
@@ -78,17 +85,14 @@ def descriptor(spec):
     desc = ParameterDescriptor(
         name=spec.name, description=spec.description, read_only=spec.read_only,
         additional_constraints=spec.constraints)
-    if spec.kind in (DOUBLE, DOUBLE_ARRAY):
-        desc.dynamic_typing = True
-        if spec.kind == DOUBLE and (spec.low is not None or spec.high is not None):
-            desc.floating_point_range = [FloatingPointRange(
-                from_value=-math.inf if spec.low is None else float(spec.low),
-                to_value=math.inf if spec.high is None else float(spec.high), step=0.0)]
-    else:
-        desc.type = _STATIC_TYPES[spec.kind]
-        if spec.kind == INTEGER_ARRAY and spec.low is not None and spec.high is not None:
-            desc.integer_range = [IntegerRange(
-                from_value=int(spec.low), to_value=int(spec.high), step=1)]
+    desc.dynamic_typing = True
+    if spec.kind == DOUBLE and (spec.low is not None or spec.high is not None):
+        desc.floating_point_range = [FloatingPointRange(
+            from_value=-math.inf if spec.low is None else float(spec.low),
+            to_value=math.inf if spec.high is None else float(spec.high), step=0.0)]
+    elif spec.kind == INTEGER_ARRAY and spec.low is not None and spec.high is not None:
+        desc.integer_range = [IntegerRange(
+            from_value=int(spec.low), to_value=int(spec.high), step=1)]
     return desc
 
 
@@ -300,15 +304,28 @@ def common_defaults(setup=None):
             'actuator_stories': list(b.actuator_stories)}
 
 
+MODE_SPEC = Spec(
+    'mode', STRING, "Time base: 'lockstep' (the plant owns the clock, sim time) or 'realtime' "
+    '(wall clock at 1/T, stamps in ROS time = system time); the same for plant, delay and '
+    'recorder', read_only=True, constraints=' or '.join(MODES))
+
+
+def check_mode(values):
+    """Return the validated ``mode`` of a set of converted values."""
+    if values['mode'] not in MODES:
+        raise ParameterError(f"mode: expected one of {MODES}, got {values['mode']!r}")
+    return values['mode']
+
+
 # -- plant -------------------------------------------------------------------------------------
 
-PLANT_SPECS = COMMON_SPECS + (
+PLANT_SPECS = COMMON_SPECS + (MODE_SPEC,) + (
     Spec('record', STRING, 'Ground motion: a bundled record name ({}) or a .AT2 / .csv file '
          'path (until the episode starts)'.format(', '.join(bundled_records()))),
     Spec('record_units', STRING, "Acceleration units of a .csv record: 'g', 'm/s2', 'cm/s2'; "
          "'' = from the file header (until the episode starts)"),
     Spec('pga_g', DOUBLE, 'Peak ground acceleration over the episode [g] (until the episode '
-         'starts)', low=0.0, constraints='> 0'),
+         'starts)', low=0.0, high=100.0, constraints='> 0'),
     Spec('duration', DOUBLE, 'Episode length [s] (until the episode starts)', low=0.0,
          constraints='> 0, a multiple of sample_period'),
     Spec('force_limit', DOUBLE, 'Actuator force limit [N] applied to the force reaching the '
@@ -317,6 +334,17 @@ PLANT_SPECS = COMMON_SPECS + (
          read_only=True),
     Spec('startup_delay', DOUBLE, 'Wall-clock wait [s] after all peers are matched before the '
          'first sample is published', read_only=True, low=0.0, high=60.0),
+    Spec('startup_timeout', DOUBLE, 'Wall-clock wait [s] for the peers before the episode ends '
+         "with reason 'startup_timeout'; 0 = wait forever (live)", low=0.0, high=86400.0),
+    Spec('peer_timeout', DOUBLE, 'Lockstep: wall-clock wait [s] for the force answering a '
+         "state before the episode ends with reason 'peer_timeout'; 0 = wait forever (live)",
+         low=0.0, high=86400.0),
+    Spec('watchdog_timeout', DOUBLE, 'Real-time mode: wall time [s] without an arriving force '
+         'after which the plant applies watchdog_action (live)', low=0.0, high=60.0,
+         constraints='> 0'),
+    Spec('watchdog_action', STRING, "Real-time mode: safe force while no force arrives: 'zero' "
+         "or 'hold' (the last force that arrived) (live)",
+         constraints=' or '.join(WATCHDOG_ACTIONS)),
 )
 GROUND_PARAMETERS = ('record', 'record_units', 'pga_g', 'duration')
 
@@ -330,6 +358,11 @@ class PlantConfig:
     force_limit: float
     wait_for_recorder: bool
     startup_delay: float
+    startup_timeout: float
+    peer_timeout: float
+    mode: str
+    watchdog_timeout: float
+    watchdog_action: str
 
 
 def check_plant(values):
@@ -350,10 +383,19 @@ def check_plant(values):
         raise ParameterError(f"pga_g: expected a value > 0 g, got {values['pga_g']:g}")
     if values['duration'] <= 0.0:
         raise ParameterError(f"duration: expected a value > 0 s, got {values['duration']:g}")
+    mode = check_mode(values)
+    if values['watchdog_timeout'] <= 0.0:
+        raise ParameterError(
+            f"watchdog_timeout: expected a value > 0 s, got {values['watchdog_timeout']:g}")
+    if values['watchdog_action'] not in WATCHDOG_ACTIONS:
+        raise ParameterError(f'watchdog_action: expected one of {WATCHDOG_ACTIONS}, got '
+                             f"{values['watchdog_action']!r}")
     record = load_record(values['record'], values['record_units'] or None)
     ground = episode_ground(record, values['pga_g'], values['duration'], common.sample_period)
     return PlantConfig(common, ground, values['force_limit'], values['wait_for_recorder'],
-                       values['startup_delay'])
+                       values['startup_delay'], values['startup_timeout'],
+                       values['peer_timeout'], mode, values['watchdog_timeout'],
+                       values['watchdog_action'])
 
 
 def plant_defaults(setup=None):
@@ -362,7 +404,9 @@ def plant_defaults(setup=None):
     return {**common_defaults(setup), 'record': str(setup.record), 'record_units': '',
             'pga_g': float(setup.pga_g), 'duration': float(setup.duration),
             'force_limit': float(setup.force_limit), 'wait_for_recorder': False,
-            'startup_delay': 0.5}
+            'startup_delay': 0.5, 'startup_timeout': DEFAULT_STARTUP_TIMEOUT,
+            'peer_timeout': DEFAULT_PEER_TIMEOUT, 'mode': LOCKSTEP,
+            'watchdog_timeout': DEFAULT_WATCHDOG_TIMEOUT, 'watchdog_action': WATCHDOG_ACTIONS[0]}
 
 
 # -- controller --------------------------------------------------------------------------------
@@ -435,7 +479,7 @@ def controller_defaults(setup=None):
 
 # -- delay -------------------------------------------------------------------------------------
 
-DELAY_SPECS = COMMON_SPECS + (
+DELAY_SPECS = COMMON_SPECS + (MODE_SPEC,) + (
     Spec('delay', DOUBLE, 'Actual actuator delay [s], fractional periods included (live)',
          low=0.0, constraints='<= max_delay'),
     Spec('max_delay', DOUBLE, 'Longest delay [s] the node accepts', read_only=True, low=0.0,
@@ -450,6 +494,8 @@ class DelayConfig:
     common: Common
     delay: float
     delay_ns: int
+    mode: str
+    capacity: int
 
 
 def check_delay(values):
@@ -468,19 +514,20 @@ def check_delay(values):
     delay, longest = values['delay'], values['max_delay']
     if delay > longest:
         raise ParameterError(f'delay: expected at most max_delay = {longest:g} s, got {delay:g} s')
-    return DelayConfig(common, delay, seconds_to_ns(delay))
+    capacity = decompose_delay(longest, common.sample_period)[0] + RELEASE_MARGIN
+    return DelayConfig(common, delay, seconds_to_ns(delay), check_mode(values), capacity)
 
 
 def delay_defaults(setup=None):
     """Return the defaults of :data:`DELAY_SPECS` from a core Setup (default: paper.yaml)."""
     setup = setup or load_setup()
     return {**common_defaults(setup), 'delay': float(setup.delay),
-            'max_delay': max(DEFAULT_MAX_DELAY, float(setup.delay))}
+            'max_delay': max(DEFAULT_MAX_DELAY, float(setup.delay)), 'mode': LOCKSTEP}
 
 
 # -- recorder ----------------------------------------------------------------------------------
 
-RECORDER_SPECS = COMMON_SPECS + (
+RECORDER_SPECS = COMMON_SPECS + (MODE_SPEC,) + (
     Spec('output_dir', STRING, 'Directory for summary.json and histories.csv at the end of the '
          "episode; '' = write nothing (live)"),
 )
@@ -492,6 +539,7 @@ class RecorderConfig:
 
     common: Common
     output_dir: str
+    mode: str
 
 
 def check_recorder(values):
@@ -506,10 +554,10 @@ def check_recorder(values):
     -------
     RecorderConfig
     """
-    return RecorderConfig(check_common(values), values['output_dir'])
+    return RecorderConfig(check_common(values), values['output_dir'], check_mode(values))
 
 
 def recorder_defaults(setup=None):
     """Return the defaults of :data:`RECORDER_SPECS` from a core Setup (default: paper.yaml)."""
     setup = setup or load_setup()
-    return {**common_defaults(setup), 'output_dir': ''}
+    return {**common_defaults(setup), 'output_dir': '', 'mode': LOCKSTEP}

@@ -9,6 +9,28 @@ publishes the floor accelerations at kT+ (with the force acting from kT),
 integrates to Z(k+1), switching force at the instants the stamps say, and goes
 on with k + 1.  After N = duration / T samples, or when the response diverges,
 it publishes ``episode_end``.  The plant never knows the actuator delay.
+
+Real-time mode (``mode: realtime``): the plant steps on a wall-clock timer at
+1/T.  Sample k is stamped start + kT in ROS time (the system clock; /clock is
+not published).  Each force acts from the instant it arrives (see
+:class:`.schedule.ForceTimeline`); once the end of sample k has passed, the
+plant integrates it exactly with those segments and publishes sample k + 1
+(several samples after a missed tick).  When no force has arrived for
+``watchdog_timeout`` it applies ``watchdog_action`` (zero force, or hold the
+last one) until a force arrives again; it looks at the samples the plant
+publishes on time, not at those it catches up after a missed tick (their
+forces may still wait in its own queue).  ``episode_end`` then carries a
+``realtime`` report: the start, tick jitter, late samples, missed ticks,
+release-to-arrival latency and the watchdog's gaps.
+
+Faults (see :mod:`.faults`): a force the plant cannot use (malformed; in
+lockstep also one stamped before the previous one or before the sample it
+would answer, or beyond :data:`PENDING_LIMIT` forces held) is dropped and
+counted; in lockstep the plant then goes on waiting.  Peers not found within
+``startup_timeout``, or (lockstep) no force answering a state within
+``peer_timeout``, end the episode with reason 'startup_timeout' or
+'peer_timeout' and a one-line ``error`` that says which peer.
+``episode_end`` carries the drops (``dropped``) and that ``error``.
 """
 
 from collections import deque
@@ -17,22 +39,36 @@ import json
 import numpy as np
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from rclpy.task import Future
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import String
 
 from . import topics
 from .executor import spin_node
+from .faults import InputGuard, MONOTONIC
 from .messages import (
-    clock_message, floor_acceleration_message, ground_message, MessageError, read_force,
-    state_message)
+    clock_message, floor_acceleration_message, ground_message, read_force, state_message)
 from .params import (
-    check_plant, GROUND_PARAMETERS, ParameterSet, PLANT_SPECS, plant_defaults)
-from ..core.discretization import SampleIntegrator
+    check_plant, GROUND_PARAMETERS, ParameterSet, PLANT_SPECS, plant_defaults, REALTIME)
+from .schedule import ForceTimeline, RESOLUTION_NS
+from .timing import period_timing, spread
+from ..core.discretization import SampleIntegrator, seconds_to_ns
 from ..core.simulation import is_diverged, saturate
 
 STARTUP_POLL = 0.02
 """Period [s, wall clock] at which the plant looks for its peers before starting."""
+
+PEER_POLL = 0.1
+"""Period [s, wall clock] at which the lockstep plant checks that its peers still answer."""
+
+PENDING_LIMIT = 10_000
+"""Most forces the lockstep plant holds for later samples (at T = 2 ms, delays up to 20 s);
+a force beyond it is dropped ('queue_full')."""
+
+FUTURE_TOLERANCE_NS = 1_000_000
+"""Real-time mode: a force that arrives more than this before its release stamp is reported
+(the delay node's clock is ahead of the plant's, or it runs in lockstep mode)."""
 
 
 class PlantNode(Node):
@@ -48,6 +84,13 @@ class PlantNode(Node):
         self._end_pub = self.create_publisher(String, topics.EPISODE_END, topics.LATCHED_QOS)
         self._running = False
         self._finished = False
+        self._timeline = None
+        self._guard = InputGuard(self.get_logger())
+        self._peer_timer = None
+        self.error = None
+        """One-line reason of an episode that failed ('startup_timeout', 'peer_timeout')."""
+        self.done = Future()
+        """Completed with the ``episode_end`` summary (a dict) when the episode ends."""
         self._params = ParameterSet(
             self, PLANT_SPECS, plant_defaults(), check_plant, self._configure)
         self._force_sub = self.create_subscription(
@@ -55,6 +98,7 @@ class PlantNode(Node):
         self._matched_since = None
         self._startup_timer = self.create_timer(
             STARTUP_POLL, self._try_start, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._waiting_since = self._startup_timer.clock.now()
         self.get_logger().info(
             f'{self._samples} samples of T = {self._config.common.sample_period:g} s; '
             'waiting for controller, delay' + (
@@ -70,15 +114,36 @@ class PlantNode(Node):
         """True once the episode has ended."""
         return self._finished
 
+    @property
+    def dropped(self):
+        """Forces dropped so far, ``{'applied_force': {reason: count}}``."""
+        return self._guard.dropped
+
+    @property
+    def pending(self):
+        """Number of forces held for later samples (lockstep)."""
+        return len(self._pending)
+
     def _configure(self, config, changed):
         """Take a validated configuration (ground motion changes only before the start)."""
         self._config = config
+        if self._timeline is not None:
+            self._timeline.configure_watchdog(
+                seconds_to_ns(config.watchdog_timeout), config.watchdog_action)
         if 'sample_period' not in changed and not changed & set(GROUND_PARAMETERS):
-            self.get_logger().info(f'force_limit = {config.force_limit:g} N from the next sample')
+            if 'force_limit' in changed:
+                self.get_logger().info(
+                    f'force_limit = {config.force_limit:g} N from the next sample')
             return
         building = config.common.building
         a, b, e = building.state_space()
         self._integrator = SampleIntegrator(a, b, e, config.common.sample_period)
+        if config.mode == REALTIME:
+            # Every segment a real-time sample can have, computed now rather than mid-tick.
+            period = self._integrator.period_ns
+            for duration in range(0, period + 1, RESOLUTION_NS):
+                self._integrator.segment(duration)
+                self._integrator.segment(period - duration)
         self._ca, self._da = building.absolute_acceleration_output()
         self._ground = config.ground
         self._samples = len(config.ground) - 1
@@ -103,24 +168,74 @@ class PlantNode(Node):
                        and self.count_subscribers(topics.APPLIED_FORCE) >= 2)
         return matched
 
+    def _missing_peers(self):
+        """Return a phrase naming the peers not found, e.g. 'controller and delay node'."""
+        found = {'controller': self.count_publishers(topics.ACTUATOR_COMMAND) >= 1,
+                 'delay node': self._force_sub.get_publisher_count() >= 1}
+        if self._config.wait_for_recorder:
+            found['recorder'] = self._accel_pub.get_subscription_count() >= 1
+        missing = [name for name, ok in found.items() if not ok]
+        return ' and '.join(missing)
+
     def _try_start(self):
         """Start the episode once the peers are matched and the settle time has passed."""
         now = self._startup_timer.clock.now()
         if not self._peers_matched():
             self._matched_since = None
+            waited = (now - self._waiting_since).nanoseconds / 1e9
+            limit = self._config.startup_timeout
+            if limit and waited >= limit:
+                self._stop_timer(self._startup_timer)
+                missing = self._missing_peers()
+                if missing:
+                    verb = 'are they' if ' and ' in missing else 'is it'
+                    why = (f'{missing} not found after {limit:g} s: {verb} running, with the '
+                           f'same ROS_DOMAIN_ID and namespace ({self.get_namespace()})?')
+                else:
+                    why = (f'peers found but not all their topics matched after {limit:g} s: '
+                           'do their topic names and QoS match?')
+                self._fail('startup_timeout', why)
             return
         if self._matched_since is None:
             self._matched_since = now
         if (now - self._matched_since).nanoseconds < self._config.startup_delay * 1e9:
             return
-        self._startup_timer.cancel()
-        self.destroy_timer(self._startup_timer)
+        self._stop_timer(self._startup_timer)
         self._params.lock(
             GROUND_PARAMETERS, 'the episode has started: record, record_units, pga_g and '
             'duration can only change before it starts')
         self._running = True
         self.get_logger().info('peers matched: episode starts')
-        self._publish_sample()
+        if self._config.mode == REALTIME:
+            self._start_realtime()
+        else:
+            self._watched = (self._k, now)
+            self._peer_timer = self.create_timer(
+                PEER_POLL, self._check_peers, clock=self._startup_timer.clock)
+            self._publish_sample()
+
+    def _stop_timer(self, timer):
+        timer.cancel()
+        self.destroy_timer(timer)
+
+    def _check_peers(self):
+        """End a lockstep episode whose sample k has waited peer_timeout for its force."""
+        now = self._peer_timer.clock.now()
+        k, since = self._watched
+        if k != self._k:
+            self._watched = (self._k, now)
+            return
+        limit = self._config.peer_timeout
+        if not limit or (now - since).nanoseconds < limit * 1e9:
+            return
+        missing = self._missing_peers()
+        why = (f'{missing} no longer found' if missing else
+               'the controller and the delay node are matched but silent, or their answers '
+               f'were dropped (dropped: {self.dropped or "none"})')
+        self._fail('peer_timeout', (
+            f'no applied_force answering the state of sample {k} '
+            f'(t = {k * self._config.common.sample_period:g} s) within peer_timeout = '
+            f'{limit:g} s: {why}'))
 
     def _publish_sample(self):
         time_ns = self._k * self._integrator.period_ns
@@ -129,30 +244,36 @@ class PlantNode(Node):
         self._state_pub.publish(state_message(time_ns, self._z))
 
     def _on_force(self, msg):
+        topic = topics.APPLIED_FORCE
         if not self._running:
-            self.get_logger().warning('applied_force received outside an episode: ignored')
+            self._guard.drop(topic, 'outside_episode', f'{topic}: no episode running')
             return
-        try:
-            stamp, force = read_force(msg, len(self._acting))
-        except MessageError as error:
-            self.get_logger().error(f'{error}: episode stopped')
-            self._end('invalid_force')
+        if self._timeline is not None:
+            force = self._guard.read(topic, self._read_force, msg, order=None)
+            if force is not None:
+                self._arrive(*force)
             return
-        if self._pending and stamp < self._pending[-1][0]:
-            self.get_logger().warning(
-                f'applied_force stamped {stamp} ns before the previous one: applied at '
-                f'{self._pending[-1][0]} ns')
-            stamp = self._pending[-1][0]
-        self._pending.append((stamp, force))
+        if len(self._pending) >= PENDING_LIMIT:
+            self._guard.drop(topic, 'queue_full', f'{topic}: {PENDING_LIMIT} forces are held '
+                                                  'for later samples already')
+            return
+        force = self._guard.read(topic, self._read_force, msg, MONOTONIC,
+                                 earliest=self._k * self._integrator.period_ns)
+        if force is None:
+            return
+        self._pending.append(force)
         self._received += 1
         if self._received > self._k:
             self._advance()
+
+    def _read_force(self, msg):
+        return read_force(msg, len(self._acting))
 
     def _advance(self):
         """Complete sample k: floor accelerations at kT+, then integrate to Z(k+1)."""
         k, period = self._k, self._integrator.period_ns
         start, end = k * period, (k + 1) * period
-        pending, limit = self._pending, self._config.force_limit
+        pending = self._pending
         while pending and pending[0][0] <= start:
             self._acting = pending.popleft()[1]
         segments = []
@@ -163,11 +284,23 @@ class PlantNode(Node):
             start, force = stamp, following
         segments.append((end - start, force))
         self._acting = force
+        clipped = self._clip(segments)
+        self._accel_pub.publish(floor_acceleration_message(
+            k * period, self._ca @ self._z + self._da @ clipped[0][1]))
+        if self._step(clipped):
+            self._publish_sample()
+
+    def _clip(self, segments):
+        """Apply the force limit to each segment; count the sample if it clipped."""
+        limit = self._config.force_limit
         clipped = [(duration, saturate(f, limit)) for duration, f in segments]
         if any(not np.array_equal(c, f) for (_, c), (_, f) in zip(clipped, segments)):
             self._saturated += 1
-        self._accel_pub.publish(floor_acceleration_message(
-            k * period, self._ca @ self._z + self._da @ clipped[0][1]))
+        return clipped
+
+    def _step(self, clipped):
+        """Integrate sample k to Z(k+1); return False if the episode ended there."""
+        k = self._k
         self._z = self._integrator.step(
             self._z, self._ground[k], self._ground[k + 1], clipped)
         self._k = k + 1
@@ -176,15 +309,113 @@ class PlantNode(Node):
         elif is_diverged(self._z):
             self._end('diverged')
         else:
-            self._publish_sample()
+            return True
+        return False
+
+    def _start_realtime(self):
+        """Publish sample 0 now, then complete one sample per tick of the wall clock."""
+        config = self._config
+        self._wall = Clock(clock_type=ClockType.SYSTEM_TIME)
+        start = self._wall.now().nanoseconds
+        self._timeline = ForceTimeline(
+            len(self._acting), self._integrator.period_ns, start,
+            seconds_to_ns(config.watchdog_timeout), config.watchdog_action)
+        self._published = []
+        self._missed = 0
+        self._tripped = False
+        self._publish_realtime_sample(start)
+        self._tick_timer = self.create_timer(
+            config.common.sample_period, self._tick, clock=self._wall)
+
+    def _publish_realtime_sample(self, now):
+        """Publish sample k; the watchdog looks only when the plant is on time."""
+        k = self._k
+        time_ns = self._timeline.sample_start(k)
+        on_time = self._timeline.sample_start(k + 1) > now
+        acting = saturate(self._timeline.begin(k, on_time), self._config.force_limit)
+        self._report_watchdog(k)
+        self._published.append(now)
+        self._state_pub.publish(state_message(time_ns, self._z))
+        self._ground_pub.publish(ground_message(time_ns, self._ground[k]))
+        self._accel_pub.publish(floor_acceleration_message(
+            time_ns, self._ca @ self._z + self._da @ acting))
+
+    def _tick(self):
+        """Complete every sample whose end has passed (more than one after a missed tick)."""
+        now = self._wall.now().nanoseconds
+        completed = 0
+        while self._running and self._timeline.sample_start(self._k + 1) <= now:
+            self._missed += completed > 0
+            completed += 1
+            segments = self._timeline.segments(self._k)
+            self._report_watchdog(self._k)
+            if self._step(self._clip(segments)):
+                self._publish_realtime_sample(now)
+
+    def _arrive(self, stamp, force):
+        """Take a real-time force: it acts from now on."""
+        now = self._wall.now().nanoseconds
+        if not self._timeline.arrive(now, stamp, force):
+            self.get_logger().warning(
+                f'applied_force released at {stamp} ns, before the previous one: ignored',
+                throttle_duration_sec=1.0)
+        elif stamp - now > FUTURE_TOLERANCE_NS:
+            self.get_logger().warning(
+                f'applied_force arrived {(stamp - now) / 1e9:.6f} s before its release stamp: '
+                "is the delay node's clock ahead, or the delay node in mode 'lockstep'?",
+                throttle_duration_sec=1.0)
+
+    def _report_watchdog(self, k):
+        """Log the watchdog's safe force starting or ending in sample k."""
+        tripped = self._timeline.tripped
+        if tripped == self._tripped:
+            return
+        self._tripped = tripped
+        config = self._config
+        if tripped:
+            self.get_logger().warning(
+                f'watchdog: no force for {config.watchdog_timeout:g} s: '
+                f'{config.watchdog_action} force from sample {k} on')
+        else:
+            first = self._timeline.gaps[-1][0]
+            self.get_logger().info(f'watchdog: a force arrived again in sample {k}, after '
+                                   f'{k - first} samples of {config.watchdog_action} force')
+
+    def _realtime_report(self):
+        """Return the timing and watchdog report of a real-time episode (JSON-ready)."""
+        timeline, config = self._timeline, self._config
+        return {
+            'start_ns': timeline.sample_start(0),
+            **period_timing(self._published, self._integrator.period_ns),
+            'missed_ticks': self._missed,
+            'release_to_arrival_s': spread(timeline.latencies_ns),
+            'arrival_latencies_ns': timeline.latencies_ns,
+            'stale_forces': timeline.stale,
+            'watchdog': {'action': config.watchdog_action,
+                         'timeout_s': config.watchdog_timeout,
+                         'events': len(timeline.gaps), 'gaps': timeline.gaps},
+        }
+
+    def _fail(self, reason, message):
+        self.error = message
+        self._end(reason)
 
     def _end(self, reason):
         self._running = False
         self._finished = True
-        summary = {'samples': self._k, 'reason': reason, 'saturated_samples': self._saturated}
+        summary = {'samples': self._k, 'reason': reason, 'saturated_samples': self._saturated,
+                   'dropped': self.dropped, 'error': self.error}
+        if self._timeline is not None:
+            self._tick_timer.cancel()
+            summary['realtime'] = self._realtime_report()
+        if self._peer_timer is not None:
+            self._stop_timer(self._peer_timer)
+            self._peer_timer = None
         self._end_pub.publish(String(data=json.dumps(summary)))
         log = self.get_logger().info if reason == 'completed' else self.get_logger().error
-        log(f'episode {reason} after {self._k} samples')
+        log(f'episode {reason} after {self._k} samples' + (
+            f': {self.error}' if self.error else ''))
+        self.done.set_result(summary)
 
 
 def main(args=None):

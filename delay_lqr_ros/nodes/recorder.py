@@ -6,25 +6,42 @@ summary on ``peaks`` (std_msgs/String, JSON, transient-local): ``drift_m`` and
 ``accel_m_s2`` (peak |drift| and |absolute floor acceleration| per story),
 ``force_N`` (peak |command|), ``stable`` (false when the plant stopped a
 diverging response), ``samples``, ``reason``, ``diverged_at``,
-``saturated_samples``, ``complete``.  An std_msgs/Empty on ``peaks_request``
+``saturated_samples``, ``dropped`` (the messages the plant and the recorder
+dropped, see :mod:`.faults`), ``error`` (why a failed run ended), ``complete``.
+A message it cannot use is dropped and counted.  An std_msgs/Empty on ``peaks_request``
 asks for the summary of what has been recorded so far.  With ``output_dir``
-set it writes ``summary.json`` and ``histories.csv`` there.
+set it writes ``summary.json``, ``histories.csv`` and the ROS 2 bag ``bag/``
+(MCAP, every message it received; see :mod:`.bag`) there.
+
+Real-time mode (``mode: realtime``): the histories are relative to the
+episode start that the plant reports, a sample without a command counts as
+zero command, and the summary has a ``realtime`` entry (see
+:class:`.timing.RealtimeLog`): tick jitter, late samples, missed ticks,
+command-to-release and release-to-arrival delays, watchdog and command gaps.
+Once ``episode_end`` is in, it waits up to ``FINISH_GRACE`` for the command
+answering the last sample.
 """
 
 import json
 
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.task import Future
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Empty, String
 
 from . import topics
+from .bag import BagError, BagRecorder
 from .executor import spin_node
-from .messages import (
-    MessageError, read_floor_acceleration, read_force, read_ground, read_state)
-from .params import check_recorder, ParameterSet, RECORDER_SPECS
+from .faults import InputGuard, MONOTONIC, RecordedEpisode, STRICT
+from .messages import read_floor_acceleration, read_force, read_ground, read_state
+from .params import check_recorder, ParameterSet, REALTIME, RECORDER_SPECS
 from .params import recorder_defaults
-from .recording import EpisodeLog, RecordingError, write_files
+from .recording import EpisodeLog, EpisodeResult, RecordingError, write_files
+from .timing import RealtimeLog
+
+FINISH_GRACE = 0.5
+"""Real-time mode: longest wait [s, wall clock] for the last command after episode_end."""
 
 
 class RecorderNode(Node):
@@ -34,12 +51,16 @@ class RecorderNode(Node):
         super().__init__('recorder', **kwargs)
         self._peaks_pub = self.create_publisher(String, topics.PEAKS, topics.LATCHED_QOS)
         self._log = None
+        self._guard = InputGuard(self.get_logger())
+        self._plant_end = {}
+        self._bag = BagRecorder()
         self._params = ParameterSet(
             self, RECORDER_SPECS, recorder_defaults(), check_recorder,
             self._configure)
         building = self._params.config.common.building
         n, r = building.n, building.r
         self._end = None
+        self._graced = False
         self._result = None
         self.done = Future()
         """Completed with the EpisodeResult when the episode is recorded."""
@@ -53,11 +74,11 @@ class RecorderNode(Node):
             (JointState, topics.APPLIED_FORCE, 'applied', lambda m: read_force(m, r)),
         )
         self._subs = [
-            self.create_subscription(
-                msg_type, topic, self._receiver(channel, read), topics.LOOP_QOS)
+            self._bag.subscribe(
+                self, msg_type, topic, self._receiver(channel, topic, read), topics.LOOP_QOS)
             for msg_type, topic, channel, read in inputs]
-        self._subs.append(self.create_subscription(
-            String, topics.EPISODE_END, self._on_end, topics.LATCHED_QOS))
+        self._subs.append(self._bag.subscribe(
+            self, String, topics.EPISODE_END, self._on_end, topics.LATCHED_QOS))
         self._subs.append(self.create_subscription(
             Empty, topics.PEAKS_REQUEST, self._on_request, topics.LOOP_QOS))
 
@@ -70,16 +91,22 @@ class RecorderNode(Node):
         self._config = config
         if self._log is None:
             common = config.common
-            self._log = EpisodeLog(common.building.n, common.building.r, common.period_ns)
+            log = RealtimeLog if config.mode == REALTIME else EpisodeLog
+            self._log = log(common.building.n, common.building.r, common.period_ns)
 
-    def _receiver(self, channel, read):
+    @property
+    def dropped(self):
+        """Messages dropped so far, ``{topic: {reason: count}}``."""
+        return self._guard.dropped
+
+    def _receiver(self, channel, topic, read):
+        order = MONOTONIC if topic == topics.APPLIED_FORCE else STRICT
+
         def receive(msg):
-            try:
-                stamp, values = read(msg)
-            except MessageError as error:
-                self.get_logger().error(f'{error}: sample not recorded')
+            sample = self._guard.read(topic, read, msg, order)
+            if sample is None:
                 return
-            self._log.add(channel, stamp, values)
+            self._log.add(channel, *sample)
             if self._end is not None:
                 self._try_finish()
         return receive
@@ -92,11 +119,28 @@ class RecorderNode(Node):
         except (ValueError, KeyError, TypeError) as error:
             self.get_logger().error(f'episode_end: unreadable {msg.data!r} ({error})')
             return
+        plant = json.loads(msg.data)
+        dropped = plant.get('dropped')
+        self._plant_end = {'dropped': dropped if isinstance(dropped, dict) else {},
+                           'error': plant.get('error')}
+        if self._config.mode == REALTIME:
+            end['realtime'] = plant.get('realtime')
+            self._grace = self.create_timer(
+                FINISH_GRACE, self._on_grace, clock=Clock(clock_type=ClockType.SYSTEM_TIME))
         self._end = end
         self._try_finish()
 
+    def _on_grace(self):
+        self._grace.cancel()
+        self._graced = True
+        if self._end is not None:
+            self._try_finish()
+
     def _try_finish(self):
         if self._result is not None or self._log.count() < self._end['samples']:
+            return
+        if (self._config.mode == REALTIME and not self._graced
+                and not self._log.commanded(self._end['samples'] - 1)):
             return
         try:
             result = self._log.result(**self._end)
@@ -104,18 +148,23 @@ class RecorderNode(Node):
             self.get_logger().error(f'episode not recorded: {error}')
             self._end = None
             return
+        if type(result) is EpisodeResult:  # a RealtimeResult has no fields for them yet
+            result = RecordedEpisode.of(result, **self._faults())
         self._result = result
         self._publish(result.summary(), complete=True)
-        log = self.get_logger().info if result.stable else self.get_logger().error
+        failed = not result.stable or result.reason != 'completed'
+        log = self.get_logger().error if failed else self.get_logger().info
         peaks = result.peaks()
         log(f'episode {result.reason}: {result.samples} samples, peak drift '
             f"{max(peaks['drift_m'], default=0.0):.4g} m, peak accel "
             f"{max(peaks['accel_m_s2'], default=0.0):.4g} m/s^2, peak force "
-            f"{peaks['force_N']:.4g} N" + ('' if result.stable else ', UNSTABLE (diverged)'))
+            f"{peaks['force_N']:.4g} N" + ('' if result.stable else ', UNSTABLE (diverged)')
+            + (f', {result.saturated_samples} saturated' if result.saturated_samples else '')
+            + (f", dropped {self._faults()['dropped']}" if self._faults()['dropped'] else ''))
         if self._config.output_dir:
             try:
-                paths = write_files(self._config.output_dir, result)
-            except OSError as error:
+                paths = write_files(self._config.output_dir, result, self._bag)
+            except (OSError, BagError) as error:
                 self.get_logger().error(f'output_dir {self._config.output_dir!r}: {error}')
             else:
                 self.get_logger().info(f"wrote {', '.join(str(p) for p in paths)}")
@@ -132,8 +181,15 @@ class RecorderNode(Node):
             return
         self._publish(summary, complete=False)
 
+    def _faults(self):
+        """Return the drops of the plant and the recorder and the plant's error."""
+        dropped = {'plant': self._plant_end.get('dropped'), 'recorder': self._guard.dropped}
+        return {'dropped': {node: counts for node, counts in dropped.items() if counts},
+                'error': self._plant_end.get('error')}
+
     def _publish(self, summary, complete):
-        self._peaks_pub.publish(String(data=json.dumps({**summary, 'complete': complete})))
+        self._peaks_pub.publish(String(data=json.dumps(
+            {**summary, **self._faults(), 'complete': complete})))
 
 
 def main(args=None):

@@ -3,8 +3,8 @@
 :class:`EpisodeLog` collects the samples as they arrive and turns them into
 an :class:`EpisodeResult`, the node-loop twin of the core's
 ``SimulationResult`` (same fields, same ``peaks()``).  :func:`write_files`
-writes ``summary.json`` and ``histories.csv``; other formats (a bag) belong
-next to it.
+writes ``summary.json``, ``histories.csv`` and, given the recorder's
+``nodes.bag.BagRecorder``, the ROS 2 bag ``bag/`` of the messages received.
 """
 
 import csv
@@ -19,6 +19,7 @@ from ..core.simulation import SimulationResult
 CHANNELS = ('state', 'accel', 'ground', 'command', 'applied')
 SUMMARY_FILE = 'summary.json'
 HISTORIES_FILE = 'histories.csv'
+BAG_DIR = 'bag'
 
 
 class RecordingError(ValueError):
@@ -139,19 +140,29 @@ class EpisodeLog:
         return acting
 
 
-def write_files(output_dir, result):
-    """Write ``summary.json`` and ``histories.csv`` of an episode.
+def write_files(output_dir, result, bag=None):
+    """Write ``summary.json``, ``histories.csv`` and the bag of an episode.
 
     Parameters
     ----------
     output_dir : str or path-like
         Created if missing.
     result : EpisodeResult
+    bag : nodes.bag.BagRecorder, optional
+        Written last, as the bag directory ``bag/`` (``bag_0.mcap`` and
+        ``metadata.yaml``).
 
     Returns
     -------
     list of pathlib.Path
         The files written.
+
+    Raises
+    ------
+    OSError
+        If a file cannot be written.
+    nodes.bag.BagError
+        If the bag cannot be written (the other files are written by then).
     """
     directory = pathlib.Path(output_dir)
     directory.mkdir(parents=True, exist_ok=True)
@@ -170,4 +181,7 @@ def write_files(output_dir, result):
         writer = csv.writer(stream)
         writer.writerow(columns)
         writer.writerows(table.tolist())
-    return [summary, histories]
+    paths = [summary, histories]
+    if bag is not None:
+        paths += bag.write(directory / BAG_DIR)
+    return paths

@@ -1,0 +1,228 @@
+"""The recorder's ROS 2 bag (MCAP) holds every message it received, readable without our code.
+
+The bag is read back with the mcap reader and the mcap_ros2 decoder (which builds its CDR
+decoder from the schema text in the file, so it fails if a definition is incomplete) and with
+rclpy.serialization.deserialize_message, and compared with the recorder's histories.
+"""
+
+import pathlib
+import sys
+
+from mcap.reader import make_reader
+from mcap.records import Schema
+from mcap_ros2.decoder import DecoderFactory
+import numpy as np
+import pytest
+import yaml
+
+from conftest import require_rclpy
+
+require_rclpy()
+
+from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
+from sensor_msgs.msg import Imu, JointState  # noqa: E402
+
+from delay_lqr_ros.harness import run_episode  # noqa: E402
+from delay_lqr_ros.nodes import topics  # noqa: E402
+from delay_lqr_ros.nodes.bag import BagError, BagRecorder, DELIMITER  # noqa: E402
+from delay_lqr_ros.nodes.bag import message_definition  # noqa: E402
+from delay_lqr_ros.nodes.bag import offered_qos_profiles, type_name  # noqa: E402
+from delay_lqr_ros.nodes.recording import BAG_DIR, SUMMARY_FILE, write_files  # noqa: E402
+
+T_NS = 2_000_000
+DELAY_NS = 10_000_000
+SAMPLES = 200
+LOOP_TOPICS = ('state', 'floor_acceleration', 'ground_acceleration', 'actuator_command',
+               'applied_force')
+# rmw enum values (rmw/types.h): KEEP_LAST = 1, RELIABLE = 1, TRANSIENT_LOCAL = 1, VOLATILE = 2.
+KEEP_LAST, RELIABLE, TRANSIENT_LOCAL, VOLATILE = 1, 1, 1, 2
+
+
+@pytest.fixture(scope='module')
+def episode(tmp_path_factory):
+    """Run 0.4 s of the paper's set-up with lambda = 10 ms, writing the files."""
+    out = tmp_path_factory.mktemp('episode')
+    result = run_episode(duration=SAMPLES * T_NS / 1e9, design_delay=DELAY_NS / 1e9,
+                         delay=DELAY_NS / 1e9, output_dir=str(out))
+    return result, out
+
+
+def read_bag(path):
+    """Return (reader summary, header, {topic suffix: [(schema, channel, message, decoded)]})."""
+    with path.open('rb') as stream:
+        reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+        header = reader.get_header()
+        summary = reader.get_summary()
+        messages = {}
+        for schema, channel, message, decoded in reader.iter_decoded_messages():
+            messages.setdefault(channel.topic.rsplit('/', 1)[1], []).append(
+                (schema, channel, message, decoded))
+    return summary, header, messages
+
+
+def test_the_bag_has_every_message_the_recorder_received(episode):
+    result, out = episode
+    assert result.samples == SAMPLES
+    summary, header, messages = read_bag(out / BAG_DIR / f'{BAG_DIR}_0.mcap')
+    assert header.profile == 'ros2'
+    counts = {channel.topic.rsplit('/', 1)[1]: summary.statistics.channel_message_counts[id_]
+              for id_, channel in summary.channels.items()}
+    assert counts == {**dict.fromkeys(LOOP_TOPICS, SAMPLES), 'episode_end': 1}
+    assert {len(v) for k, v in messages.items() if k != 'episode_end'} == {SAMPLES}
+    for schema, channel, _, _ in (entries[0] for entries in messages.values()):
+        assert channel.topic.startswith('/delay_lqr_')  # resolved in the episode's namespace
+        assert (schema.encoding, channel.message_encoding) == ('ros2msg', 'cdr')
+    assert {k: v[0][0].name for k, v in messages.items()} == {
+        **dict.fromkeys(LOOP_TOPICS, 'sensor_msgs/msg/JointState'),
+        'ground_acceleration': 'sensor_msgs/msg/Imu', 'episode_end': 'std_msgs/msg/String'}
+
+
+def test_decoded_messages_equal_the_histories(episode):
+    result, out = episode
+    _, _, messages = read_bag(out / BAG_DIR / f'{BAG_DIR}_0.mcap')
+    k = 100
+    _, _, message, state = messages['state'][k]
+    assert state.header.stamp.sec * 10**9 + state.header.stamp.nanosec == k * T_NS
+    assert state.name == ['story_1', 'story_2', 'story_3']
+    np.testing.assert_array_equal(state.position, result.drift[k])
+    np.testing.assert_array_equal(state.velocity, result.drift_velocity[k])
+    np.testing.assert_array_equal(messages['floor_acceleration'][k][3].effort, result.accel[k])
+    assert messages['ground_acceleration'][k][3].linear_acceleration.x == result.ground[k]
+    np.testing.assert_array_equal(messages['actuator_command'][k][3].effort, result.command[k])
+    # The same bytes through rclpy: what ROS itself makes of them.
+    ros_state = deserialize_message(message.data, JointState)
+    np.testing.assert_array_equal(ros_state.position, result.drift[k])
+    assert '"samples": 200' in messages['episode_end'][0][3].data
+
+
+def test_publish_time_is_the_stamp_and_log_time_the_arrival(episode):
+    _, out = episode
+    _, _, messages = read_bag(out / BAG_DIR / f'{BAG_DIR}_0.mcap')
+    samples = np.arange(SAMPLES) * T_NS
+    for topic in LOOP_TOPICS:
+        publish = np.array([m.publish_time for _, _, m, _ in messages[topic]])
+        # The delay node stamps a force with the time it reaches the structure.
+        np.testing.assert_array_equal(
+            publish, samples + (DELAY_NS if topic == 'applied_force' else 0), err_msg=topic)
+        log = np.array([m.log_time for _, _, m, _ in messages[topic]])
+        assert np.all(np.diff(log) >= 0), topic
+    end = messages['episode_end'][0][2]
+    assert end.publish_time == end.log_time
+
+
+def test_metadata_yaml_describes_the_mcap_file(episode):
+    _, out = episode
+    summary, _, _ = read_bag(out / BAG_DIR / f'{BAG_DIR}_0.mcap')
+    info = yaml.safe_load((out / BAG_DIR / 'metadata.yaml').read_text())[
+        'rosbag2_bagfile_information']
+    assert (info['version'], info['storage_identifier']) == (8, 'mcap')
+    assert info['relative_file_paths'] == [f'{BAG_DIR}_0.mcap']
+    stats = summary.statistics
+    assert info['message_count'] == stats.message_count == 5 * SAMPLES + 1
+    assert info['starting_time']['nanoseconds_since_epoch'] == stats.message_start_time
+    assert info['duration']['nanoseconds'] == stats.message_end_time - stats.message_start_time
+    assert info['files'][0]['message_count'] == stats.message_count
+    by_name = {t['topic_metadata']['name']: t for t in info['topics_with_message_count']}
+    for id_, channel in summary.channels.items():
+        topic = by_name[channel.topic]
+        assert topic['message_count'] == stats.channel_message_counts[id_]
+        assert topic['topic_metadata']['type'] == summary.schemas[channel.schema_id].name
+        assert topic['topic_metadata']['type_description_hash'].startswith('RIHS01_')
+        assert topic['topic_metadata']['type_description_hash'] == channel.metadata[
+            'topic_type_hash']
+        qos = yaml.safe_load(topic['topic_metadata']['offered_qos_profiles'])
+        assert qos == yaml.safe_load(channel.metadata['offered_qos_profiles'])
+        latched = channel.topic.endswith('/episode_end')
+        assert (qos[0]['history'], qos[0]['depth'], qos[0]['reliability'],
+                qos[0]['durability']) == (KEEP_LAST, 1 if latched else 1000, RELIABLE,
+                                          TRANSIENT_LOCAL if latched else VOLATILE)
+
+
+def test_rosbags_reads_the_bag_directory_with_its_own_definitions(episode):
+    # rosbags: an independent implementation of the rosbag2 format (metadata.yaml, MCAP
+    # storage), strict about CDR sizes; its types are built from the definitions in the bag.
+    rosbag2 = pytest.importorskip('rosbags.rosbag2')
+    typesys = pytest.importorskip('rosbags.typesys')
+    result, out = episode
+    typestore = typesys.get_typestore(typesys.Stores.EMPTY)
+    with rosbag2.Reader(out / BAG_DIR) as reader:
+        assert reader.message_count == 5 * SAMPLES + 1
+        for connection in reader.connections:
+            typestore.register(typesys.get_types_from_msg(
+                connection.msgdef.data, connection.msgtype))
+        states = []
+        for connection, _, data in reader.messages():
+            msg = typestore.deserialize_cdr(data, connection.msgtype)
+            if connection.topic.endswith('/state'):
+                states.append(msg)
+    assert len(states) == SAMPLES
+    np.testing.assert_array_equal(states[100].position, result.drift[100])
+    np.testing.assert_array_equal(states[100].velocity, result.drift_velocity[100])
+
+
+def test_an_imu_definition_has_every_type_it_uses():
+    definition = message_definition('sensor_msgs/msg/Imu')
+    sections = definition.split('\n' + DELIMITER)
+    # Dependencies in rosbag2's order: sorted per level, depth first, each once.
+    assert [s.split('\n', 1)[0] for s in sections[1:]] == [
+        'MSG: geometry_msgs/Quaternion', 'MSG: geometry_msgs/Vector3', 'MSG: std_msgs/Header',
+        'MSG: builtin_interfaces/Time']
+    assert 'geometry_msgs/Vector3 linear_acceleration' in sections[0]
+    assert 'float64[9] orientation_covariance' in sections[0]
+    # A decoder built from the text alone reads what rclpy serializes.
+    msg = Imu()
+    msg.header.stamp.sec, msg.header.stamp.nanosec = 12, 345
+    msg.header.frame_id = 'ground'
+    msg.linear_acceleration.x = -1.25
+    msg.orientation_covariance[0] = -1.0
+    schema = Schema(id=1, name='sensor_msgs/msg/Imu', encoding='ros2msg',
+                    data=definition.encode())
+    decoded = DecoderFactory().decoder_for('cdr', schema)(serialize_message(msg))
+    assert (decoded.header.stamp.sec, decoded.header.stamp.nanosec) == (12, 345)
+    assert decoded.header.frame_id == 'ground'
+    assert decoded.linear_acceleration.x == -1.25
+    assert list(decoded.orientation_covariance) == [-1.0] + [0.0] * 8
+
+
+def test_type_names():
+    assert type_name(JointState) == 'sensor_msgs/msg/JointState'
+    assert message_definition('std_msgs/String') == message_definition('std_msgs/msg/String')
+
+
+@pytest.mark.parametrize('name, match', [
+    ('sensor_msgs/msg/NoSuchType', r'sensor_msgs/msg/NoSuchType: .*NoSuchType\.msg does not '
+                                   'exist'),
+    ('no_such_msgs/msg/Thing', "message package 'no_such_msgs' is not installed"),
+])
+def test_a_missing_definition_is_an_error(name, match):
+    with pytest.raises(BagError, match=match):
+        message_definition(name)
+
+
+def test_offered_qos_profiles_are_rmw_enum_values():
+    (profile,) = yaml.safe_load(offered_qos_profiles(topics.LATCHED_QOS))
+    assert profile == {
+        'history': KEEP_LAST, 'depth': 1, 'reliability': RELIABLE,
+        'durability': TRANSIENT_LOCAL, 'deadline': {'sec': 0, 'nsec': 0},
+        'lifespan': {'sec': 0, 'nsec': 0}, 'liveliness': 0,
+        'liveliness_lease_duration': {'sec': 0, 'nsec': 0},
+        'avoid_ros_namespace_conventions': False}
+
+
+def test_a_bag_that_fails_leaves_the_other_files(episode, tmp_path):
+    result, _ = episode
+
+    class FailingBag:
+        def write(self, directory):
+            raise BagError(f'{pathlib.Path(directory).name}: cannot write')
+
+    with pytest.raises(BagError, match='bag: cannot write'):
+        write_files(tmp_path, result, FailingBag())
+    assert (tmp_path / SUMMARY_FILE).exists()
+
+
+def test_without_mcap_writing_a_bag_says_what_to_install(monkeypatch, tmp_path):
+    monkeypatch.setitem(sys.modules, 'mcap.writer', None)  # import mcap.writer fails
+    with pytest.raises(BagError, match='needs the Python package mcap .*pip install mcap'):
+        BagRecorder().write(tmp_path / 'bag')
+    assert not (tmp_path / 'bag').exists()
