@@ -23,7 +23,7 @@ from .core.stability import spectral_radius
 from .nodes.controller import ControllerNode
 from .nodes.delay import DelayNode
 from .nodes.executor import make_executor
-from .nodes.faults import PeerTimeoutError, RecordedEpisode
+from .nodes.faults import PeerTimeoutError
 from .nodes.params import controller_defaults, delay_defaults, LOCKSTEP, plant_defaults
 from .nodes.params import REALTIME, recorder_defaults
 from .nodes.plant import PlantNode
@@ -221,9 +221,8 @@ class Episode:
         design = self.controller.design
         rho = 0.0 if design is None else spectral_radius(
             self.setup.building, self.setup.sample_period, design, self.delay.delay)
-        faults = {'dropped': self.dropped} if isinstance(result, RecordedEpisode) else {}
         return replace(result, stable=result.diverged_at is None and rho < 1.0,
-                       spectral_radius=rho, wall_time=wall_time, **faults)
+                       spectral_radius=rho, wall_time=wall_time, dropped=self.dropped)
 
     @property
     def dropped(self):
@@ -288,7 +287,7 @@ def run_episode(setup=None, *, control=True, method='predictor', executor=None, 
         (N, n), command, applied (N, r), ground (N,)), ``peaks()`` like the
         core's, ``stable``, ``diverged_at``, ``spectral_radius``, ``reason``,
         ``saturated_samples``, ``wall_time``, ``dropped`` (lockstep); in real-time mode a
-        ``nodes.timing.RealtimeResult`` whose ``realtime`` dict has the timing.
+        an EpisodeResult whose ``realtime`` dict has the timing.
     """
     setup = load_setup() if setup is None else setup
     if changes:

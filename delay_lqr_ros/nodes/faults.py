@@ -18,11 +18,9 @@ first: rclpy's throttle filter inspects the caller's source line on every call
 (0.2-0.5 ms measured), which would make a flood of bad messages expensive.
 """
 
-from dataclasses import dataclass, field, fields
 import time
 
 from .messages import MessageError
-from .recording import EpisodeResult
 
 THROTTLE = 1.0
 """Shortest wall-clock interval [s] between two logged repeated drops of one node."""
@@ -120,30 +118,3 @@ class InputGuard:
             self._next_log = now + THROTTLE
             self._logger.warning(f'{detail}: dropped; dropped so far: {self.dropped}',
                                  throttle_duration_sec=THROTTLE)
-
-
-@dataclass
-class RecordedEpisode(EpisodeResult):
-    """An EpisodeResult with the messages the nodes dropped and why a failed run ended.
-
-    Attributes
-    ----------
-    dropped : dict
-        ``{node: {topic: {reason: count}}}``, only nodes that dropped something.
-    error : str or None
-        The plant's one-line reason for a run that failed ('peer_timeout',
-        'startup_timeout'); None otherwise.
-    """
-
-    dropped: dict = field(default_factory=dict)
-    error: str = None
-
-    @classmethod
-    def of(cls, result, dropped, error=None):
-        """Return an EpisodeResult with ``dropped`` and ``error`` added."""
-        return cls(**{f.name: getattr(result, f.name) for f in fields(EpisodeResult)},
-                   dropped=dropped, error=error)
-
-    def summary(self):
-        """Return the EpisodeResult summary with ``dropped`` and ``error``."""
-        return {**super().summary(), 'dropped': self.dropped, 'error': self.error}

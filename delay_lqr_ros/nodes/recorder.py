@@ -22,6 +22,7 @@ Once ``episode_end`` is in, it waits up to ``FINISH_GRACE`` for the command
 answering the last sample.
 """
 
+from dataclasses import replace
 import json
 
 from rclpy.clock import Clock, ClockType
@@ -33,11 +34,11 @@ from std_msgs.msg import Empty, String
 from . import topics
 from .bag import BagError, BagRecorder
 from .executor import spin_node
-from .faults import InputGuard, MONOTONIC, RecordedEpisode, STRICT
+from .faults import InputGuard, MONOTONIC, STRICT
 from .messages import read_floor_acceleration, read_force, read_ground, read_state
 from .params import check_recorder, ParameterSet, REALTIME, RECORDER_SPECS
 from .params import recorder_defaults
-from .recording import EpisodeLog, EpisodeResult, RecordingError, write_files
+from .recording import EpisodeLog, RecordingError, write_files
 from .timing import RealtimeLog
 
 FINISH_GRACE = 0.5
@@ -148,8 +149,7 @@ class RecorderNode(Node):
             self.get_logger().error(f'episode not recorded: {error}')
             self._end = None
             return
-        if type(result) is EpisodeResult:  # a RealtimeResult has no fields for them yet
-            result = RecordedEpisode.of(result, **self._faults())
+        result = replace(result, **self._faults())
         self._result = result
         self._publish(result.summary(), complete=True)
         failed = not result.stable or result.reason != 'completed'

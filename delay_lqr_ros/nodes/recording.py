@@ -8,7 +8,7 @@ writes ``summary.json``, ``histories.csv`` and, given the recorder's
 """
 
 import csv
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 import json
 import pathlib
 
@@ -38,16 +38,35 @@ class EpisodeResult(SimulationResult):
     Attributes
     ----------
     reason : str
-        Why the episode ended: 'completed', 'diverged' or 'invalid_force'.
+        Why the episode ended: 'completed', 'diverged', 'peer_timeout' or
+        'startup_timeout'.
     saturated_samples : int
         Samples in which the plant clipped the force to its force limit.
     wall_time : float
         Wall-clock time [s] the episode took (set by the harness).
+    dropped : dict
+        Messages the nodes dropped, ``{node: {topic: {reason: count}}}`` (only
+        nodes that dropped something).
+    error : str or None
+        The plant's one-line reason for a run that failed; None otherwise.
+    realtime : dict or None
+        Timing of a real-time episode (None in lockstep): ``start_ns`` (ROS time
+        of sample 0), the plant's tick timing (``period_jitter_s``,
+        ``late_samples``, ``missed_ticks``), ``command_to_release_s``,
+        ``release_to_arrival_s``, ``command_to_arrival_s``, the watchdog's events
+        and gaps, and ``command_gaps`` (samples without a command).
+    applied_delay : ndarray, shape (N,), or None
+        Real time: when U(k) reached the plant after its stamp kT [s], the
+        measured command-to-application delay (NaN: not before the episode ended).
     """
 
     reason: str = 'completed'
     saturated_samples: int = 0
     wall_time: float = float('nan')
+    dropped: dict = field(default_factory=dict)
+    error: str = None
+    realtime: dict = None
+    applied_delay: np.ndarray = None
 
     @property
     def samples(self):
@@ -56,10 +75,14 @@ class EpisodeResult(SimulationResult):
 
     def summary(self):
         """Return the peaks and how the episode ended, as a JSON-ready dict."""
-        return {**self.peaks(), 'samples': self.samples, 'reason': self.reason,
-                'diverged_at': self.diverged_at, 'saturated_samples': self.saturated_samples,
-                'spectral_radius': None if np.isnan(self.spectral_radius)
-                else self.spectral_radius}
+        summary = {**self.peaks(), 'samples': self.samples, 'reason': self.reason,
+                   'diverged_at': self.diverged_at,
+                   'saturated_samples': self.saturated_samples,
+                   'spectral_radius': None if np.isnan(self.spectral_radius)
+                   else self.spectral_radius, 'dropped': self.dropped, 'error': self.error}
+        if self.realtime is not None:
+            summary['realtime'] = self.realtime
+        return summary
 
 
 class EpisodeLog:

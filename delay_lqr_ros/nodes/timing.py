@@ -8,11 +8,11 @@ the same episode-relative :class:`~.recording.EpisodeResult` as lockstep
 (histories at kT), with the timing in its ``realtime`` summary.
 """
 
-from dataclasses import dataclass, fields
+from dataclasses import replace
 
 import numpy as np
 
-from .recording import CHANNELS, EpisodeLog, EpisodeResult
+from .recording import CHANNELS, EpisodeLog
 from ..core.discretization import NS_PER_S
 
 LATE_PERIOD = 1.5
@@ -106,30 +106,6 @@ def runs(indices):
     return result
 
 
-@dataclass
-class RealtimeResult(EpisodeResult):
-    """An :class:`~.recording.EpisodeResult` of a real-time episode.
-
-    Attributes
-    ----------
-    realtime : dict
-        ``start_ns`` (ROS time of sample 0), the plant's tick timing
-        (:func:`period_timing`, ``missed_ticks``), ``release_to_arrival_s``,
-        the watchdog's events and gaps, ``command_to_release_s``,
-        ``command_to_arrival_s`` and ``command_gaps`` (samples without a command).
-    applied_delay : ndarray, shape (N,)
-        When U(k) reached the plant after its stamp kT [s]: the measured
-        command-to-application delay (NaN: not before the episode ended).
-    """
-
-    realtime: dict = None
-    applied_delay: np.ndarray = None
-
-    def summary(self):
-        """Return the peaks, how the episode ended and its timing, as a JSON-ready dict."""
-        return {**super().summary(), 'realtime': self.realtime}
-
-
 class RealtimeLog:
     """What the recorder received of a real-time episode, in arrival order per channel.
 
@@ -178,7 +154,7 @@ class RealtimeLog:
 
         Returns
         -------
-        RealtimeResult
+        EpisodeResult
             Samples without a command count as zero command and are listed
             in ``realtime['command_gaps']``; ``applied`` follows the release
             stamps (the plant applies each force on arrival: ``applied_delay``).
@@ -224,5 +200,4 @@ class RealtimeLog:
                 delays[k] = (applied[i][0] - commands[j][0] + latencies[i]) / NS_PER_S
         realtime['command_to_arrival_s'] = spread(delays[np.isfinite(delays)] * NS_PER_S)
         realtime['command_gaps'] = runs(missing)
-        return RealtimeResult(**{f.name: getattr(result, f.name) for f in fields(result)},
-                              realtime=realtime, applied_delay=delays)
+        return replace(result, realtime=realtime, applied_delay=delays)
