@@ -73,7 +73,8 @@ def test_files(tmp_path):
     paths = write_files(tmp_path / 'out', result)
     summary = json.loads(paths[0].read_text())
     assert summary == {**result.peaks(), 'samples': 3, 'reason': 'completed',
-                       'diverged_at': None, 'saturated_samples': 2, 'spectral_radius': None}
+                       'diverged_at': None, 'saturated_samples': 2, 'spectral_radius': None,
+                       'dropped': {}, 'error': None}
     with paths[1].open() as stream:
         rows = list(csv.reader(stream))
     assert rows[0] == ['time_s', 'drift_1_m', 'drift_2_m', 'drift_velocity_1_m_s',
