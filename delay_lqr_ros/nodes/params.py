@@ -528,8 +528,8 @@ def delay_defaults(setup=None):
 # -- recorder ----------------------------------------------------------------------------------
 
 RECORDER_SPECS = COMMON_SPECS + (MODE_SPEC,) + (
-    Spec('output_dir', STRING, 'Directory for summary.json, histories.csv and the MCAP bag at '
-         "the end of the episode; '' = write nothing (live)"),
+    Spec('output_dir', STRING, 'Directory for summary.json, histories.csv and (if set when the '
+         "node starts) the MCAP bag at the end of the episode; '' = write nothing (live)"),
 )
 
 

@@ -54,10 +54,12 @@ class RecorderNode(Node):
         self._log = None
         self._guard = InputGuard(self.get_logger())
         self._plant_end = {}
-        self._bag = BagRecorder()
         self._params = ParameterSet(
             self, RECORDER_SPECS, recorder_defaults(), check_recorder,
             self._configure)
+        # Keep the raw messages for a bag only when there is somewhere to write it: they
+        # cost a deserialization per message and memory for the whole episode.
+        self._bag = BagRecorder() if self._params.config.output_dir else None
         building = self._params.config.common.building
         n, r = building.n, building.r
         self._end = None
@@ -75,13 +77,18 @@ class RecorderNode(Node):
             (JointState, topics.APPLIED_FORCE, 'applied', lambda m: read_force(m, r)),
         )
         self._subs = [
-            self._bag.subscribe(
-                self, msg_type, topic, self._receiver(channel, topic, read), topics.LOOP_QOS)
+            self._subscribe(msg_type, topic, self._receiver(channel, topic, read),
+                            topics.LOOP_QOS)
             for msg_type, topic, channel, read in inputs]
-        self._subs.append(self._bag.subscribe(
-            self, String, topics.EPISODE_END, self._on_end, topics.LATCHED_QOS))
+        self._subs.append(self._subscribe(
+            String, topics.EPISODE_END, self._on_end, topics.LATCHED_QOS))
         self._subs.append(self.create_subscription(
             Empty, topics.PEAKS_REQUEST, self._on_request, topics.LOOP_QOS))
+
+    def _subscribe(self, msg_type, topic, callback, qos):
+        if self._bag is None:
+            return self.create_subscription(msg_type, topic, callback, qos)
+        return self._bag.subscribe(self, msg_type, topic, callback, qos)
 
     @property
     def result(self):
