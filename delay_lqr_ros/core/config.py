@@ -14,6 +14,7 @@ import pathlib
 import numpy as np
 import yaml
 
+from .ground_motion import episode_samples
 from .lqr import weight_matrix
 from .model import ShearBuilding
 
@@ -67,8 +68,8 @@ class Setup:
 
     @property
     def n_samples(self):
-        """Number of samples N of the episode."""
-        return int(round(self.duration / self.sample_period))
+        """Number of samples N of the episode (see ground_motion.episode_samples)."""
+        return episode_samples(self.duration, self.sample_period)
 
     def with_changes(self, **changes):
         """Return a copy with some fields replaced."""
