@@ -33,7 +33,8 @@ check column says whether a run delivered every sample exactly once with the
 expected stamps (loops) or reproduced the core simulation's peaks (stack).
 
     python bench/bench_lockstep.py [--samples N] [--repeat R] [--distro-independent]
-                                   [--no-processes] [--profile]
+                                   [--executors events,single,multi] [--no-processes]
+                                   [--profile]
 
 ``--distro-independent`` measures only what every rclpy the package supports
 has (no ``rclpy.experimental``); the four-process stack still spins the
@@ -81,10 +82,10 @@ from delay_lqr_ros.core.lqr import design_gain
 from delay_lqr_ros.core.simulation import simulate
 from delay_lqr_ros.harness import Episode
 from delay_lqr_ros.nodes import executor as executors
-from delay_lqr_ros.nodes import topics
+from delay_lqr_ros.nodes import topics, wire
 from delay_lqr_ros.nodes.messages import (
-    clock_message, floor_acceleration_message, force_message, ground_message, set_stamp,
-    stamp_ns, state_message)
+    clock_message, force_message, set_stamp, stamp_ns, state_message)
+from delay_lqr_ros.nodes.params import DEFAULT_CLOCK_PERIOD
 
 IN_PROCESS_SETTLE = 0.05
 """Wait [s] after the loop's peers are matched in one process (as the harness's plant)."""
@@ -109,11 +110,13 @@ _runs = itertools.count()
 class LoopPlant(Node):
     """Plant of a bare loop: publishes sample k, and k + 1 once the force for k is back.
 
-    With ``full`` it publishes what the plant node publishes (/clock, ground
-    acceleration and state per sample, the floor accelerations when the force
-    arrives, ``episode_end`` at the end); without, the state only.  Messages
-    are built once and only re-stamped; ``errors`` counts forces whose stamp is
-    not ``kT + delay``.
+    With ``full`` (loop (a)) it publishes what the plant node publishes, as the
+    plant node does: serialized (ground acceleration and state per sample, the
+    floor accelerations when the force arrives, /clock every clock period of
+    sim time, ``episode_end`` at the end) and takes the force serialized;
+    without (loop (b)), the state only, as message objects.  Messages are
+    built once and only re-stamped; ``errors`` counts forces whose stamp is not
+    ``kT + delay``.
     """
 
     def __init__(self, spec, full, settle, **options):
@@ -122,22 +125,26 @@ class LoopPlant(Node):
         self.t0 = self.t1 = self.epoch0 = None
         self.done = Future()
         """Completed when the last force is back (the end of a loop without a recorder)."""
-        self._period_ns, self._delay_ns, self._full, self._settle = (
-            spec.period_ns, spec.delay_ns, full, settle)
+        self._spec, self._full, self._settle = spec, full, settle
         self._state_pub = self.create_publisher(JointState, topics.STATE, topics.LOOP_QOS)
-        n, _ = spec.shape
+        n, r = spec.shape
         self._state = state_message(0, np.zeros(2 * n))
         if full:
+            self._state_wire, self._force_wire = wire.state_format(n), wire.force_format(r)
+            self._accel_wire, self._ground_wire = (
+                wire.floor_acceleration_format(n), wire.ground_format())
+            self._state = self._state_wire.encode(0, np.zeros(2 * n))
+            self._accel = self._accel_wire.encode(0, np.zeros(n))
+            self._ground = self._ground_wire.encode(0, (0.0,))
             self._clock_pub = self.create_publisher(ClockMsg, topics.CLOCK, topics.CLOCK_QOS)
             self._accel_pub = self.create_publisher(
                 JointState, topics.FLOOR_ACCELERATION, topics.LOOP_QOS)
             self._ground_pub = self.create_publisher(
                 Imu, topics.GROUND_ACCELERATION, topics.LOOP_QOS)
             self._end_pub = self.create_publisher(String, topics.EPISODE_END, topics.LATCHED_QOS)
-            self._clock, self._ground = clock_message(0), ground_message(0, 0.0)
-            self._accel = floor_acceleration_message(0, np.zeros(n))
+            self._clock, self._next_clock_ns = clock_message(0), 0
         self._force_sub = self.create_subscription(
-            JointState, topics.APPLIED_FORCE, self._on_force, topics.LOOP_QOS)
+            JointState, topics.APPLIED_FORCE, self._on_force, topics.LOOP_QOS, raw=full)
         self._matched_since = None
         self._timer = self.create_timer(
             STARTUP_POLL, self._try_start, clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -169,43 +176,65 @@ class LoopPlant(Node):
         self._publish_sample()
 
     def _publish_sample(self):
-        time_ns = self.k * self._period_ns
-        if self._full:
+        time_ns = self.k * self._spec.period_ns
+        if not self._full:
+            set_stamp(self._state, time_ns)
+            self._state_pub.publish(self._state)
+            return
+        if time_ns >= self._next_clock_ns:
             self._clock.clock.sec, self._clock.clock.nanosec = divmod(time_ns, NS_PER_S)
-            set_stamp(self._ground, time_ns)
             self._clock_pub.publish(self._clock)
-            self._ground_pub.publish(self._ground)
-        set_stamp(self._state, time_ns)
-        self._state_pub.publish(self._state)
+            self._next_clock_ns = time_ns + self._spec.clock_period_ns
+        self._ground_pub.publish(self._ground_wire.restamp(self._ground, time_ns))
+        self._state_pub.publish(self._state_wire.restamp(self._state, time_ns))
 
     def _on_force(self, msg):
-        time_ns = self.k * self._period_ns
-        self.errors += stamp_ns(msg.header.stamp) != time_ns + self._delay_ns
+        time_ns = self.k * self._spec.period_ns
         if self._full:
-            set_stamp(self._accel, time_ns)
-            self._accel_pub.publish(self._accel)
+            stamp = self._force_wire.stamp(msg)
+            self._accel_pub.publish(self._accel_wire.restamp(self._accel, time_ns))
+        else:
+            stamp = stamp_ns(msg.header.stamp)
+        self.errors += stamp != time_ns + self._spec.delay_ns
         self.k += 1
         if self.k < self.samples:
             self._publish_sample()
             return
         self.t1 = time.perf_counter()
         if self._full:
+            self._clock.clock.sec, self._clock.clock.nanosec = divmod(
+                self.k * self._spec.period_ns, NS_PER_S)
+            self._clock_pub.publish(self._clock)
             self._end_pub.publish(String(data=json.dumps(
                 {'samples': self.k, 'reason': 'completed', 'saturated_samples': 0})))
         self.done.set_result(self.k)
 
 
 class LoopController(Node):
-    """Controller of a bare loop: answers each state with a command stamped like it."""
+    """Controller of a bare loop: answers each state with a command stamped like it.
 
-    def __init__(self, shape, **options):
+    Loop (a) takes and sends them serialized, as the controller node does; loop
+    (b) as message objects.
+    """
+
+    def __init__(self, shape, raw, **options):
         super().__init__('controller', **options)
-        self._command = force_message(0, np.zeros(shape[1]))
+        n, r = shape
+        self._raw = raw
+        if raw:
+            self._state_wire, self._command_wire = wire.state_format(n), wire.force_format(r)
+            self._command = self._command_wire.encode(0, np.zeros(r))
+        else:
+            self._command = force_message(0, np.zeros(r))
         self._pub = self.create_publisher(JointState, topics.ACTUATOR_COMMAND, topics.LOOP_QOS)
         self._sub = self.create_subscription(
-            JointState, topics.STATE, self._on_state, topics.LOOP_QOS)
+            JointState, topics.STATE, self._on_state, topics.LOOP_QOS, raw=raw)
 
     def _on_state(self, msg):
+        if self._raw:
+            self._pub.publish(self._command_wire.restamp(
+                self._command, self._state_wire.stamp(msg)))
+            return
         self._command.header.stamp = msg.header.stamp
         self._pub.publish(self._command)
 
@@ -213,20 +242,27 @@ class LoopController(Node):
 class LoopDelay(Node):
     """Delay node of a bare loop: re-stamps each command with ``+ delay_ns`` and forwards it."""
 
-    def __init__(self, delay_ns, **options):
+    def __init__(self, shape, delay_ns, raw, **options):
         super().__init__('delay', **options)
         self._delay_ns = delay_ns
+        self._wire = wire.force_format(shape[1]) if raw else None
         self._pub = self.create_publisher(JointState, topics.APPLIED_FORCE, topics.LOOP_QOS)
         self._sub = self.create_subscription(
-            JointState, topics.ACTUATOR_COMMAND, self._on_command, topics.LOOP_QOS)
+            JointState, topics.ACTUATOR_COMMAND, self._on_command, topics.LOOP_QOS, raw=raw)
 
     def _on_command(self, msg):
+        if self._wire is not None:
+            self._pub.publish(self._wire.restamp(msg, self._wire.stamp(msg) + self._delay_ns))
+            return
         set_stamp(msg, stamp_ns(msg.header.stamp) + self._delay_ns)
         self._pub.publish(msg)
 
 
 class LoopRecorder(Node):
-    """Recorder of loop (a): counts every loop topic; done once the episode end and all are in."""
+    """Recorder of loop (a): counts every loop topic; done once the episode end and all are in.
+
+    It takes the loop topics serialized, as the recorder node does.
+    """
 
     def __init__(self, samples, **options):
         super().__init__('recorder', **options)
@@ -241,7 +277,8 @@ class LoopRecorder(Node):
                   (Imu, topics.GROUND_ACCELERATION), (JointState, topics.ACTUATOR_COMMAND),
                   (JointState, topics.APPLIED_FORCE))
         self._subs = [self.create_subscription(msg_type, topic, self._counter(topic),
-                                               topics.LOOP_QOS) for msg_type, topic in inputs]
+                                               topics.LOOP_QOS, raw=True)
+                      for msg_type, topic in inputs]
         self._subs.append(self.create_subscription(
             String, topics.EPISODE_END, self._on_end, topics.LATCHED_QOS))
         self._subs.append(self.create_subscription(
@@ -279,6 +316,8 @@ class LoopSpec(typing.NamedTuple):
     """Sampling period T [ns]."""
     delay_ns: int
     """Delay [ns] the delay node adds to the stamps."""
+    clock_period_ns: int = seconds_to_ns(DEFAULT_CLOCK_PERIOD)
+    """Sim time [ns] between two /clock messages (the plant node's default)."""
 
     @classmethod
     def of(cls, setup):
@@ -309,8 +348,8 @@ def loop_nodes(full, spec, settle, roles=NODE_ORDER, **options):
     """
     make = {
         'recorder': lambda: LoopRecorder(spec.samples, **options),
-        'delay': lambda: LoopDelay(spec.delay_ns, **options),
-        'controller': lambda: LoopController(spec.shape, **options),
+        'delay': lambda: LoopDelay(spec.shape, spec.delay_ns, full, **options),
+        'controller': lambda: LoopController(spec.shape, full, **options),
         'plant': lambda: LoopPlant(spec, full, settle, **options),
     }
     return {role: make[role]() for role in NODE_ORDER
@@ -791,6 +830,8 @@ def main():
     parser.add_argument('--repeat', type=int, default=3, help='runs of each configuration')
     parser.add_argument('--distro-independent', action='store_true',
                         help='only executors every supported rclpy has (no EventsExecutor)')
+    parser.add_argument('--executors', default='events,single,multi',
+                        help='executors to measure, comma-separated (default: all three)')
     parser.add_argument('--no-processes', dest='processes', action='store_false',
                         help='skip the four-process runs')
     parser.add_argument('--profile', action='store_true',
@@ -820,7 +861,10 @@ def main():
             profile_stack(setup, sim_time, lines=30)
             print()
         return
-    kinds = [kind for kind in ('events', 'single', 'multi') if not (
+    chosen = args.executors.split(',')
+    if not set(chosen) <= {'events', 'single', 'multi'}:
+        parser.error(f'--executors: expected events, single or multi, got {args.executors}')
+    kinds = [kind for kind in ('events', 'single', 'multi') if kind in chosen and not (
         kind == 'events' and (args.distro_independent or executors.EventsExecutor is None))]
     runs = configurations(kinds, args.processes)
     reference = reference_peaks(setup)

@@ -20,6 +20,7 @@ require_rclpy()
 
 from rclpy.node import Node  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
+from rclpy.serialization import serialize_message  # noqa: E402
 from sensor_msgs.msg import Imu, JointState  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
 
@@ -268,7 +269,7 @@ def test_a_flood_of_forces_leaves_the_plant_queue_at_its_bound(ros_context, benc
     start = time.monotonic()
     for i in range(flood):
         msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(far + i, 10**9)
-        receive(msg)
+        receive(serialize_message(msg))  # the plant's subscription takes messages serialized
         assert plant.pending <= limit
     elapsed = time.monotonic() - start
     # The first `limit` forces answer samples 0 .. limit - 1; the rest find no room.

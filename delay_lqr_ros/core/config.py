@@ -101,7 +101,10 @@ def load_setup(path=None):
     except OSError as exc:
         raise ConfigError(f'{path}: cannot read the parameters file ({exc.strerror})') from exc
     except yaml.YAMLError as exc:
-        raise ConfigError(f'{path}: not valid YAML ({exc})') from exc
+        mark = getattr(exc, 'problem_mark', None)
+        where = f' at line {mark.line + 1}, column {mark.column + 1}' if mark else ''
+        what = getattr(exc, 'problem', None) or ' '.join(str(exc).split())
+        raise ConfigError(f'{path}: not valid YAML{where}: {what}') from exc
     if not isinstance(document, dict):
         raise ConfigError(f'{path}: expected a ROS 2 parameters file (a mapping of node names)')
     params = {}

@@ -74,13 +74,13 @@ class DelayCompensatedLaw:
             Command [N].
         """
         z = np.asarray(z, dtype=float)
-        if z.shape != (self._n_state,) or not np.all(np.isfinite(z)):
+        if z.shape != (self._n_state,) or not np.isfinite(z).all():
             raise ControlLawError(f'state: expected {self._n_state} finite values, got {z}')
-        u = -self._state_gain @ z
+        u = -(self._state_gain @ z)
         periods = self._design.l
         if periods:
             u -= self._history_gain @ self._issued[self.capacity - periods:].ravel()
-        if not np.all(np.isfinite(u)):
+        if not np.isfinite(u).all():
             raise ControlLawError(f'command is not finite: {u}')
         if self.capacity:
             self._issued[:-1] = self._issued[1:]

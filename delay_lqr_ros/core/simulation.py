@@ -26,8 +26,9 @@ def is_diverged(z, limit=DIVERGENCE_DRIFT):
     """
     z = np.asarray(z)
     n = z.shape[-1] // 2
-    diverged = ~np.all(np.isfinite(z), axis=-1) | (np.max(np.abs(z[..., :n]), axis=-1) > limit)
-    return diverged if diverged.ndim else bool(diverged)
+    if z.ndim == 1:  # the nodes' per-sample check: the array methods are the cheap ones
+        return not (np.isfinite(z).all() and np.abs(z[:n]).max(initial=0.0) <= limit)
+    return ~np.isfinite(z).all(axis=-1) | (np.abs(z[..., :n]).max(axis=-1) > limit)
 
 
 def force_schedule(actual_delay, sample_period):

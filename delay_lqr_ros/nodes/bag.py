@@ -12,7 +12,7 @@ and PlotJuggler read it; ``ros2 bag info <name>/<name>_0.mcap`` reads the file
 alone.  Each message type has one schema in ``ros2msg`` encoding: its full
 definition, the type's ``.msg`` file followed by those of every type it uses,
 as rosbag2 writes it.  The data are the CDR bytes as they arrived (the
-subscriptions take them serialized and deserialize them for the node), as
+subscriptions take them serialized), as
 ``ros2 bag record`` stores them; ``rclpy.serialization.serialize_message``
 would not do: its buffer can be longer than the message (4 bytes more for a
 JointState here, uninitialised on Jazzy), which strict readers (rosbags)
@@ -22,13 +22,11 @@ refuse.  Times, in integer ns:
   system clock, or the simulation's /clock with ``use_sim_time``), as
   ``ros2 bag record`` does;
 - publish time: the header stamp (the sample time kT, or for a force the time
-  it acts), or the log time for a message without a header.
+  it acts), or the log time for a message without a header (read when the
+  bag is written).
 
 The messages stay in memory until written (0.2-0.4 kB each, five per sample
-for the recorder).  Measured here on the paper's 8 s episode (4000 samples,
-20,001 messages, lockstep sim time, Kilted): taking them raw, deserializing and
-keeping them costs about 11 us per message, +13 % CPU (about 0.25 s) per
-episode; writing the bag takes 0.09 s for 0.8 MB.  The ``.msg`` files are read
+for the recorder).  The ``.msg`` files are read
 from ``share/<package>/msg/`` of the prefix that holds each message package's
 Python module (a ROS distro, a colcon install or the PyPI wheels' virtualenv).
 """
@@ -183,7 +181,7 @@ class BagRecorder:
         self._topics = {}
         self._messages = []
 
-    def subscribe(self, node, msg_type, topic, callback, qos):
+    def subscribe(self, node, msg_type, topic, callback, qos, raw=False):
         """Create a subscription of ``node`` whose messages are also kept for the bag.
 
         Parameters
@@ -198,6 +196,9 @@ class BagRecorder:
             Called with each message after it is kept.
         qos : rclpy.qos.QoSProfile
             Also recorded as the profile the topic is offered with.
+        raw : bool
+            Call ``callback`` with the serialized message (bytes), as a raw
+            subscription does, instead of the message object.
 
         Returns
         -------
@@ -207,15 +208,18 @@ class BagRecorder:
         self._topics[name] = (msg_type, qos)
         clock = node.get_clock()
         messages = self._messages
-        stamped = 'header' in msg_type.get_fields_and_field_types()
 
         def receive(data):
-            log_time = clock.now().nanoseconds
-            msg = deserialize_message(data, msg_type)
-            messages.append((name, log_time, stamp_ns(msg.header.stamp) if stamped else log_time,
-                             data))
-            callback(msg)
+            messages.append((name, clock.now().nanoseconds, data))
+            callback(data if raw else deserialize_message(data, msg_type))
         return node.create_subscription(msg_type, topic, receive, qos, raw=True)
+
+    def _publish_time(self, name, log_time, data):
+        """Return the header stamp of a kept message, or its log time if it has no header."""
+        msg_type = self._topics[name][0]
+        if 'header' not in msg_type.get_fields_and_field_types():
+            return log_time
+        return stamp_ns(deserialize_message(data, msg_type).header.stamp)
 
     def write(self, directory):
         """Write the messages kept so far as a rosbag2 bag directory.
@@ -265,8 +269,9 @@ class BagRecorder:
                 {'offered_qos_profiles': topic['offered_qos_profiles'],
                  'topic_type_hash': topic['type_description_hash']})
                 for topic in topics}
-            for name, log_time, publish_time, data in self._messages:
-                writer.add_message(channels[name], log_time, data, publish_time)
+            for name, log_time, data in self._messages:
+                writer.add_message(channels[name], log_time, data,
+                                   self._publish_time(name, log_time, data))
             writer.finish()
         metadata = directory / 'metadata.yaml'
         metadata.write_text(yaml.safe_dump(
@@ -275,7 +280,7 @@ class BagRecorder:
 
     def _metadata(self, file_name, topics):
         """Return the rosbag2 metadata (``metadata.yaml``) of the bag."""
-        times = [log_time for _, log_time, _, _ in self._messages] or [0]
+        times = [log_time for _, log_time, _ in self._messages] or [0]
         counts = collections.Counter(name for name, *_ in self._messages)
 
         def span():

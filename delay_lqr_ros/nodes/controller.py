@@ -23,10 +23,11 @@ from sensor_msgs.msg import JointState
 from . import topics
 from .executor import spin_node
 from .faults import InputGuard
-from .messages import force_message, read_state
+from .messages import read_state
 from .params import (
     check_controller, CONTROLLER_SPECS, controller_defaults, DESIGN_PARAMETERS,
     ParameterSet)
+from .wire import force_format, state_format
 from ..core.controller import ControlLawError, DelayCompensatedLaw
 from ..core.lqr import Design
 
@@ -45,7 +46,7 @@ class ControllerNode(Node):
             self, CONTROLLER_SPECS, controller_defaults(), check_controller,
             self._configure)
         self._state_sub = self.create_subscription(
-            JointState, topics.STATE, self._on_state, topics.LOOP_QOS)
+            JointState, topics.STATE, self._on_state, topics.LOOP_QOS, raw=True)
 
     @property
     def dropped(self):
@@ -62,6 +63,8 @@ class ControllerNode(Node):
         if self._law is None:
             building = config.common.building
             self._n, self._r = building.n, building.r
+            self._read_state = state_format(self._n).reader(lambda msg: read_state(msg, self._n))
+            self._command_wire = force_format(self._r)
             self._off = Design(delay=0.0, l=0, mbar=0.0, gain=np.zeros((self._r, 2 * self._n)))
             self._active = config
             self._law = DelayCompensatedLaw(self._law_design(config), 2 * self._n, self._r,
@@ -96,10 +99,7 @@ class ControllerNode(Node):
         except ControlLawError as error:
             self.get_logger().error(f'{error}: commanding zero force')
             u = np.zeros(self._r)
-        self._command_pub.publish(force_message(stamp, u))
-
-    def _read_state(self, msg):
-        return read_state(msg, self._n)
+        self._command_pub.publish(self._command_wire.encode(stamp, u))
 
 
 def main(args=None):

@@ -29,9 +29,10 @@ from sensor_msgs.msg import JointState
 from . import topics
 from .executor import spin_node
 from .faults import InputGuard
-from .messages import read_force, set_stamp, stamp_ns
+from .messages import read_force
 from .params import check_delay, DELAY_SPECS, delay_defaults, ParameterSet, REALTIME
 from .schedule import ReleaseQueue
+from .wire import force_format
 from ..core.discretization import decompose_delay
 
 MIN_WAIT_NS = 1000
@@ -56,8 +57,12 @@ class DelayNode(Node):
             self._release_timer = self.create_timer(
                 self._config.common.sample_period, self._release, clock=self._wall,
                 autostart=False)
+        r = self._config.common.building.r
+        wire = force_format(r)
+        self._encode = wire.encode
+        self._read = wire.reader(lambda msg: read_force(msg, r, topics.ACTUATOR_COMMAND))
         self._command_sub = self.create_subscription(
-            JointState, topics.ACTUATOR_COMMAND, self._on_command, topics.LOOP_QOS)
+            JointState, topics.ACTUATOR_COMMAND, self._on_command, topics.LOOP_QOS, raw=True)
 
     @property
     def delay(self):
@@ -74,29 +79,28 @@ class DelayNode(Node):
         """Commands dropped so far, ``{'actuator_command': {reason: count}}`` (see .faults)."""
         return self._guard.dropped
 
-    def _on_command(self, msg):
-        r = self._config.common.building.r
-        if self._guard.read(topics.ACTUATOR_COMMAND,
-                            lambda m: read_force(m, r, topics.ACTUATOR_COMMAND), msg) is None:
+    def _on_command(self, data):
+        command = self._guard.read(topics.ACTUATOR_COMMAND, self._read, data)
+        if command is None:
             return
+        stamp, force = command
         if self._queue is not None:
-            self._hold(msg)
+            self._hold(stamp, force)
             return
-        out_ns = stamp_ns(msg.header.stamp) + self._config.delay_ns
+        out_ns = stamp + self._config.delay_ns
         if self._last_ns is not None and out_ns < self._last_ns:
             out_ns = self._last_ns
         self._last_ns = out_ns
-        set_stamp(msg, out_ns)
-        self._applied_pub.publish(msg)
+        self._applied_pub.publish(self._encode(out_ns, force))
 
-    def _hold(self, msg):
+    def _hold(self, stamp, force):
         """Queue a real-time command for release at its stamp + lambda."""
         idle = not len(self._queue)
-        if not self._queue.push(stamp_ns(msg.header.stamp) + self._config.delay_ns, msg):
+        if not self._queue.push(stamp + self._config.delay_ns, force):
             self._guard.drop(
                 topics.ACTUATOR_COMMAND, 'queue_full',
                 f'{topics.ACTUATOR_COMMAND}: {self._queue.capacity} commands already wait for '
-                f'release (command stamped {stamp_ns(msg.header.stamp)} ns)')
+                f'release (command stamped {stamp} ns)')
             return
         now = self._wall.now().nanoseconds
         # A first command arms the timer; a head overdue by a period re-arms it, in case the
@@ -107,11 +111,10 @@ class DelayNode(Node):
     def _release(self):
         """Publish every command whose release time has come, stamped with the release instant."""
         now = self._wall.now().nanoseconds
-        for msg in self._queue.due(now):
+        for force in self._queue.due(now):
             out_ns = now if self._last_ns is None else max(now, self._last_ns)
             self._last_ns = out_ns
-            set_stamp(msg, out_ns)
-            self._applied_pub.publish(msg)
+            self._applied_pub.publish(self._encode(out_ns, force))
         self._arm(now)
 
     def _arm(self, now):

@@ -20,6 +20,8 @@ first: rclpy's throttle filter inspects the caller's source line on every call
 
 import time
 
+import numpy as np
+
 from .messages import MessageError
 
 THROTTLE = 1.0
@@ -94,6 +96,52 @@ class InputGuard:
             return None
         self._last[topic] = stamp
         return stamp, values
+
+    def read_many(self, topic, wire, reader, messages, order=STRICT):
+        """Read serialized messages at once; drop and count those :meth:`read` would drop.
+
+        Parameters
+        ----------
+        topic : str
+        wire : nodes.wire.WireFormat
+            Layout of the topic's messages (``decode_many`` reads them).
+        reader : callable
+            Reader of one serialized message (``wire.reader(...)``), for those
+            in another layout.
+        messages : sequence of bytes
+            In arrival order.
+        order : {STRICT, MONOTONIC}
+
+        Returns
+        -------
+        stamps : ndarray of int64, shape (m,)
+        values : ndarray, shape (m, wire.width)
+            Of the m messages kept, in arrival order.
+        """
+        stamps, values, keep = wire.decode_many(messages)
+        for i in np.flatnonzero(~keep):
+            try:
+                stamps[i], values[i] = reader(messages[i])
+            except MessageError as error:
+                self.drop(topic, error.reason, str(error))
+            else:
+                keep[i] = True
+        kept = np.flatnonzero(keep)
+        last = self._last.get(topic)
+        ordered = stamps[kept]
+        # A message is kept when its stamp follows every stamp kept before it.
+        before = np.maximum.accumulate(np.concatenate(
+            [[np.iinfo(np.int64).min if last is None else last], ordered]))[:-1]
+        late = ordered <= before if order == STRICT else ordered < before
+        for stamp, previous in zip(ordered[late].tolist(), before[late].tolist()):
+            reason, how = ('duplicate', 'repeats') if stamp == previous else (
+                'stamp_backwards', 'is before')
+            self.drop(topic, reason, f'{topic}: stamp {stamp} ns {how} the previous one '
+                                     f'({previous} ns)')
+        kept = kept[~late]
+        if kept.size:
+            self._last[topic] = int(stamps[kept[-1]])
+        return stamps[kept], values[kept]
 
     def drop(self, topic, reason, detail):
         """Count a dropped message and log it (throttled after the first of its kind).

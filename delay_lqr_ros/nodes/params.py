@@ -37,6 +37,8 @@ DEFAULT_MAX_DELAY = 1.0
 """Default of ``max_delay`` and ``max_design_delay`` [s]."""
 DEFAULT_STARTUP_TIMEOUT = 30.0
 """Default of the plant's ``startup_timeout`` [s, wall clock]."""
+DEFAULT_CLOCK_PERIOD = 0.01
+"""Default of the plant's ``clock_period`` [s of sim time]: /clock at 100 Hz of sim time."""
 DEFAULT_PEER_TIMEOUT = 5.0
 """Default of the plant's ``peer_timeout`` [s, wall clock]."""
 
@@ -330,6 +332,9 @@ PLANT_SPECS = COMMON_SPECS + (MODE_SPEC,) + (
          constraints='> 0, a multiple of sample_period'),
     Spec('force_limit', DOUBLE, 'Actuator force limit [N] applied to the force reaching the '
          'structure; 0 = none (live)', low=0.0),
+    Spec('clock_period', DOUBLE, 'Lockstep: sim time [s] between two /clock messages (ROS time '
+         'of the nodes steps by it; the loop itself follows the stamps); 0 = every sample '
+         '(live)', low=0.0, high=60.0),
     Spec('wait_for_recorder', BOOL, 'Start the episode only once a recorder subscribes',
          read_only=True),
     Spec('startup_delay', DOUBLE, 'Wall-clock wait [s] after all peers are matched before the '
@@ -356,6 +361,7 @@ class PlantConfig:
     common: Common
     ground: np.ndarray
     force_limit: float
+    clock_period: float
     wait_for_recorder: bool
     startup_delay: float
     startup_timeout: float
@@ -392,7 +398,8 @@ def check_plant(values):
                              f"{values['watchdog_action']!r}")
     record = load_record(values['record'], values['record_units'] or None)
     ground = episode_ground(record, values['pga_g'], values['duration'], common.sample_period)
-    return PlantConfig(common, ground, values['force_limit'], values['wait_for_recorder'],
+    return PlantConfig(common, ground, values['force_limit'], values['clock_period'],
+                       values['wait_for_recorder'],
                        values['startup_delay'], values['startup_timeout'],
                        values['peer_timeout'], mode, values['watchdog_timeout'],
                        values['watchdog_action'])
@@ -403,7 +410,8 @@ def plant_defaults(setup=None):
     setup = setup or load_setup()
     return {**common_defaults(setup), 'record': str(setup.record), 'record_units': '',
             'pga_g': float(setup.pga_g), 'duration': float(setup.duration),
-            'force_limit': float(setup.force_limit), 'wait_for_recorder': False,
+            'force_limit': float(setup.force_limit), 'clock_period': DEFAULT_CLOCK_PERIOD,
+            'wait_for_recorder': False,
             'startup_delay': 0.5, 'startup_timeout': DEFAULT_STARTUP_TIMEOUT,
             'peer_timeout': DEFAULT_PEER_TIMEOUT, 'mode': LOCKSTEP,
             'watchdog_timeout': DEFAULT_WATCHDOG_TIMEOUT, 'watchdog_action': WATCHDOG_ACTIONS[0]}

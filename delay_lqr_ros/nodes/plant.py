@@ -1,7 +1,8 @@
 """The plant node: the shear building under the ground motion, integrated exactly.
 
 Lockstep sim time: the plant owns the clock.  For each sample k it publishes
-/clock = kT, the ground acceleration g(k) and the state Z(k), all stamped kT,
+the ground acceleration g(k) and the state Z(k), both stamped kT, and /clock =
+kT every ``clock_period`` of sim time (and at the end of the episode),
 then waits for the force that answers Z(k) (each state produces one command,
 which the delay node forwards once).  Forces issued later act from (k+1)T on
 at the earliest, so it then knows every force acting on [kT, (k+1)T): it
@@ -47,13 +48,13 @@ from std_msgs.msg import String
 from . import topics
 from .executor import spin_node
 from .faults import InputGuard, MONOTONIC
-from .messages import (
-    clock_message, floor_acceleration_message, ground_message, read_force, state_message)
+from .messages import read_force
 from .params import (
     check_plant, GROUND_PARAMETERS, ParameterSet, PLANT_SPECS, plant_defaults, REALTIME)
 from .schedule import ForceTimeline, RESOLUTION_NS
 from .timing import period_timing, spread
-from ..core.discretization import SampleIntegrator, seconds_to_ns
+from .wire import floor_acceleration_format, force_format, ground_format, state_format
+from ..core.discretization import NS_PER_S, SampleIntegrator, seconds_to_ns
 from ..core.simulation import is_diverged, saturate
 
 STARTUP_POLL = 0.02
@@ -77,6 +78,7 @@ class PlantNode(Node):
     def __init__(self, **kwargs):
         super().__init__('plant', **kwargs)
         self._clock_pub = self.create_publisher(ClockMsg, topics.CLOCK, topics.CLOCK_QOS)
+        self._clock_msg = ClockMsg()
         self._state_pub = self.create_publisher(JointState, topics.STATE, topics.LOOP_QOS)
         self._accel_pub = self.create_publisher(
             JointState, topics.FLOOR_ACCELERATION, topics.LOOP_QOS)
@@ -94,7 +96,7 @@ class PlantNode(Node):
         self._params = ParameterSet(
             self, PLANT_SPECS, plant_defaults(), check_plant, self._configure)
         self._force_sub = self.create_subscription(
-            JointState, topics.APPLIED_FORCE, self._on_force, topics.LOOP_QOS)
+            JointState, topics.APPLIED_FORCE, self._on_force, topics.LOOP_QOS, raw=True)
         self._matched_since = None
         self._startup_timer = self.create_timer(
             STARTUP_POLL, self._try_start, clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -127,6 +129,7 @@ class PlantNode(Node):
     def _configure(self, config, changed):
         """Take a validated configuration (ground motion changes only before the start)."""
         self._config = config
+        self._clock_period_ns = seconds_to_ns(config.clock_period)
         if self._timeline is not None:
             self._timeline.configure_watchdog(
                 seconds_to_ns(config.watchdog_timeout), config.watchdog_action)
@@ -145,6 +148,11 @@ class PlantNode(Node):
                 self._integrator.segment(duration)
                 self._integrator.segment(period - duration)
         self._ca, self._da = building.absolute_acceleration_output()
+        n, r = building.n, building.r
+        self._state_wire, self._accel_wire = state_format(n), floor_acceleration_format(n)
+        self._ground_wire = ground_format()
+        self._read_force = force_format(r).reader(lambda msg: read_force(msg, r))
+        self._next_clock_ns = 0
         self._ground = config.ground
         self._samples = len(config.ground) - 1
         self._k = 0
@@ -239,9 +247,15 @@ class PlantNode(Node):
 
     def _publish_sample(self):
         time_ns = self._k * self._integrator.period_ns
-        self._clock_pub.publish(clock_message(time_ns))
-        self._ground_pub.publish(ground_message(time_ns, self._ground[self._k]))
-        self._state_pub.publish(state_message(time_ns, self._z))
+        if time_ns >= self._next_clock_ns:
+            self._publish_clock(time_ns)
+        self._ground_pub.publish(self._ground_wire.encode(time_ns, (self._ground[self._k],)))
+        self._state_pub.publish(self._state_wire.encode(time_ns, self._z))
+
+    def _publish_clock(self, time_ns):
+        self._clock_msg.clock.sec, self._clock_msg.clock.nanosec = divmod(time_ns, NS_PER_S)
+        self._clock_pub.publish(self._clock_msg)
+        self._next_clock_ns = time_ns + self._clock_period_ns
 
     def _on_force(self, msg):
         topic = topics.APPLIED_FORCE
@@ -266,9 +280,6 @@ class PlantNode(Node):
         if self._received > self._k:
             self._advance()
 
-    def _read_force(self, msg):
-        return read_force(msg, len(self._acting))
-
     def _advance(self):
         """Complete sample k: floor accelerations at kT+, then integrate to Z(k+1)."""
         k, period = self._k, self._integrator.period_ns
@@ -285,7 +296,7 @@ class PlantNode(Node):
         segments.append((end - start, force))
         self._acting = force
         clipped = self._clip(segments)
-        self._accel_pub.publish(floor_acceleration_message(
+        self._accel_pub.publish(self._accel_wire.encode(
             k * period, self._ca @ self._z + self._da @ clipped[0][1]))
         if self._step(clipped):
             self._publish_sample()
@@ -293,6 +304,8 @@ class PlantNode(Node):
     def _clip(self, segments):
         """Apply the force limit to each segment; count the sample if it clipped."""
         limit = self._config.force_limit
+        if not limit:
+            return segments
         clipped = [(duration, saturate(f, limit)) for duration, f in segments]
         if any(not np.array_equal(c, f) for (_, c), (_, f) in zip(clipped, segments)):
             self._saturated += 1
@@ -335,9 +348,9 @@ class PlantNode(Node):
         acting = saturate(self._timeline.begin(k, on_time), self._config.force_limit)
         self._report_watchdog(k)
         self._published.append(now)
-        self._state_pub.publish(state_message(time_ns, self._z))
-        self._ground_pub.publish(ground_message(time_ns, self._ground[k]))
-        self._accel_pub.publish(floor_acceleration_message(
+        self._state_pub.publish(self._state_wire.encode(time_ns, self._z))
+        self._ground_pub.publish(self._ground_wire.encode(time_ns, (self._ground[k],)))
+        self._accel_pub.publish(self._accel_wire.encode(
             time_ns, self._ca @ self._z + self._da @ acting))
 
     def _tick(self):
@@ -408,6 +421,8 @@ class PlantNode(Node):
         if self._timeline is not None:
             self._tick_timer.cancel()
             summary['realtime'] = self._realtime_report()
+        elif self._k:
+            self._publish_clock(self._k * self._integrator.period_ns)
         if self._peer_timer is not None:
             self._stop_timer(self._peer_timer)
             self._peer_timer = None

@@ -8,7 +8,9 @@ summary on ``peaks`` (std_msgs/String, JSON, transient-local): ``drift_m`` and
 diverging response), ``samples``, ``reason``, ``diverged_at``,
 ``saturated_samples``, ``dropped`` (the messages the plant and the recorder
 dropped, see :mod:`.faults`), ``error`` (why a failed run ended), ``complete``.
-A message it cannot use is dropped and counted.  An std_msgs/Empty on ``peaks_request``
+It takes the loop topics serialized, keeps the bytes, and reads them (see
+:mod:`.wire`) when the episode end is in or a summary is requested: a message it
+cannot use is dropped and counted then.  An std_msgs/Empty on ``peaks_request``
 asks for the summary of what has been recorded so far.  With ``output_dir``
 set it writes ``summary.json``, ``histories.csv`` and the ROS 2 bag ``bag/``
 (MCAP, every message it received; see :mod:`.bag`) there.
@@ -28,7 +30,6 @@ import json
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.task import Future
-from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Empty, String
 
 from . import topics
@@ -36,9 +37,10 @@ from .bag import BagError, BagRecorder
 from .executor import spin_node
 from .faults import InputGuard, MONOTONIC, STRICT
 from .messages import read_floor_acceleration, read_force, read_ground, read_state
+from . import wire
 from .params import check_recorder, ParameterSet, REALTIME, RECORDER_SPECS
 from .params import recorder_defaults
-from .recording import EpisodeLog, RecordingError, write_files
+from .recording import CHANNELS, EpisodeLog, RecordingError, write_files
 from .timing import RealtimeLog
 
 FINISH_GRACE = 0.5
@@ -57,8 +59,8 @@ class RecorderNode(Node):
         self._params = ParameterSet(
             self, RECORDER_SPECS, recorder_defaults(), check_recorder,
             self._configure)
-        # Keep the raw messages for a bag only when there is somewhere to write it: they
-        # cost a deserialization per message and memory for the whole episode.
+        # Keep the messages for a bag only when there is somewhere to write it: they cost a
+        # clock reading per message and memory for the whole episode.
         self._bag = BagRecorder() if self._params.config.output_dir else None
         building = self._params.config.common.building
         n, r = building.n, building.r
@@ -68,27 +70,32 @@ class RecorderNode(Node):
         self.done = Future()
         """Completed with the EpisodeResult when the episode is recorded."""
         inputs = (
-            (JointState, topics.STATE, 'state', lambda m: read_state(m, n)),
-            (JointState, topics.FLOOR_ACCELERATION, 'accel',
+            (topics.STATE, 'state', wire.state_format(n), lambda m: read_state(m, n)),
+            (topics.FLOOR_ACCELERATION, 'accel', wire.floor_acceleration_format(n),
              lambda m: read_floor_acceleration(m, n)),
-            (Imu, topics.GROUND_ACCELERATION, 'ground', read_ground),
-            (JointState, topics.ACTUATOR_COMMAND, 'command',
+            (topics.GROUND_ACCELERATION, 'ground', wire.ground_format(), read_ground),
+            (topics.ACTUATOR_COMMAND, 'command', wire.force_format(r),
              lambda m: read_force(m, r, topics.ACTUATOR_COMMAND)),
-            (JointState, topics.APPLIED_FORCE, 'applied', lambda m: read_force(m, r)),
+            (topics.APPLIED_FORCE, 'applied', wire.force_format(r), lambda m: read_force(m, r)),
         )
+        self._inputs = {channel: (topic, layout, layout.reader(read))
+                        for topic, channel, layout, read in inputs}
+        self._received = {channel: [] for channel in CHANNELS}
+        """Messages of each channel received and not read yet (serialized)."""
+        self._read = dict.fromkeys(CHANNELS, 0)
         self._subs = [
-            self._subscribe(msg_type, topic, self._receiver(channel, topic, read),
-                            topics.LOOP_QOS)
-            for msg_type, topic, channel, read in inputs]
+            self._subscribe(layout.msg_type, topic, self._receiver(self._received[channel]),
+                            topics.LOOP_QOS, raw=True)
+            for topic, channel, layout, _ in inputs]
         self._subs.append(self._subscribe(
             String, topics.EPISODE_END, self._on_end, topics.LATCHED_QOS))
         self._subs.append(self.create_subscription(
             Empty, topics.PEAKS_REQUEST, self._on_request, topics.LOOP_QOS))
 
-    def _subscribe(self, msg_type, topic, callback, qos):
+    def _subscribe(self, msg_type, topic, callback, qos, raw=False):
         if self._bag is None:
-            return self.create_subscription(msg_type, topic, callback, qos)
-        return self._bag.subscribe(self, msg_type, topic, callback, qos)
+            return self.create_subscription(msg_type, topic, callback, qos, raw=raw)
+        return self._bag.subscribe(self, msg_type, topic, callback, qos, raw=raw)
 
     @property
     def result(self):
@@ -104,20 +111,33 @@ class RecorderNode(Node):
 
     @property
     def dropped(self):
-        """Messages dropped so far, ``{topic: {reason: count}}``."""
+        """Messages dropped so far, ``{topic: {reason: count}}`` (counted when read)."""
         return self._guard.dropped
 
-    def _receiver(self, channel, topic, read):
-        order = MONOTONIC if topic == topics.APPLIED_FORCE else STRICT
+    def _receiver(self, received):
+        keep = received.append
 
-        def receive(msg):
-            sample = self._guard.read(topic, read, msg, order)
-            if sample is None:
-                return
-            self._log.add(channel, *sample)
+        def receive(data):
+            keep(data)
             if self._end is not None:
                 self._try_finish()
         return receive
+
+    def _read_received(self):
+        """Read the messages received since the last call into the log."""
+        for channel, (topic, layout, reader) in self._inputs.items():
+            received = self._received[channel]
+            if not received:
+                continue
+            order = MONOTONIC if topic == topics.APPLIED_FORCE else STRICT
+            stamps, values = self._guard.read_many(topic, layout, reader, received, order)
+            self._read[channel] += len(received)
+            received.clear()
+            self._log.extend(channel, stamps, values)
+
+    def _all_received(self, samples):
+        """Return True if every channel has received ``samples`` messages (read or not)."""
+        return all(self._read[c] + len(self._received[c]) >= samples for c in CHANNELS)
 
     def _on_end(self, msg):
         try:
@@ -145,7 +165,13 @@ class RecorderNode(Node):
             self._try_finish()
 
     def _try_finish(self):
-        if self._result is not None or self._log.count() < self._end['samples']:
+        if self._result is not None:
+            return
+        # Lockstep: every channel has a message per sample (a cheap count before reading).
+        if self._config.mode != REALTIME and not self._all_received(self._end['samples']):
+            return
+        self._read_received()
+        if self._log.count() < self._end['samples']:
             return
         if (self._config.mode == REALTIME and not self._graced
                 and not self._log.commanded(self._end['samples'] - 1)):
@@ -181,6 +207,7 @@ class RecorderNode(Node):
         if self._result is not None:
             self._publish(self._result.summary(), complete=True)
             return
+        self._read_received()
         try:
             summary = self._log.result(reason='running').summary()
         except RecordingError as error:

@@ -104,15 +104,31 @@ class EpisodeLog:
         self._period_ns = period_ns
         self._stamps = {channel: [] for channel in CHANNELS}
         self._values = {channel: [] for channel in CHANNELS}
+        self._counts = dict.fromkeys(CHANNELS, 0)
 
     def add(self, channel, stamp_ns, values):
         """Keep one sample of a channel ('state', 'accel', 'ground', 'command', 'applied')."""
-        self._stamps[channel].append(stamp_ns)
-        self._values[channel].append(values)
+        self.extend(channel, [stamp_ns], np.reshape(values, (1, -1)))
+
+    def extend(self, channel, stamps_ns, values):
+        """Keep samples of a channel, ``stamps_ns`` (m,) [ns] with ``values`` (m, width)."""
+        self._stamps[channel].append(np.asarray(stamps_ns, dtype=np.int64))
+        self._values[channel].append(np.asarray(values, dtype=float))
+        self._counts[channel] += len(stamps_ns)
 
     def count(self):
         """Return the number of samples of the sampled channels and of forwarded forces."""
-        return min(len(self._stamps[c]) for c in CHANNELS)
+        return min(self._counts.values())
+
+    def _channel(self, channel):
+        """Return the stamps (m,) and values (m, width) of a channel."""
+        stamps, values = self._stamps[channel], self._values[channel]
+        if len(stamps) > 1:
+            stamps[:] = [np.concatenate(stamps)]
+            values[:] = [np.concatenate(values)]
+        if not stamps:
+            return np.zeros(0, dtype=np.int64), np.zeros((0, 1))
+        return stamps[0], values[0]
 
     def result(self, samples=None, reason='completed', saturated_samples=0):
         """Return the episode as arrays.
@@ -132,17 +148,17 @@ class EpisodeLog:
         """
         count = self.count() if samples is None else samples
         if self.count() < count:
-            raise RecordingError(f'expected {count} samples on every topic, got '
-                                 f'{ {c: len(v) for c, v in self._stamps.items()} }')
+            raise RecordingError(f'expected {count} samples on every topic, got {self._counts}')
         expected = np.arange(count) * self._period_ns
         sampled = {}
         for channel in CHANNELS[:-1]:
-            stamps = np.asarray(self._stamps[channel][:count], dtype=np.int64)
+            stamps, values = self._channel(channel)
+            stamps = stamps[:count]
             if not np.array_equal(stamps, expected):
                 k = int(np.argmax(stamps != expected))
                 raise RecordingError(
                     f'{channel}: sample {k} expected at {expected[k]} ns, got {stamps[k]} ns')
-            sampled[channel] = np.array(self._values[channel][:count], dtype=float)
+            sampled[channel] = values[:count]
         state = sampled['state'].reshape(count, 2 * self._n)
         diverged = reason == 'diverged'
         return EpisodeResult(
@@ -155,8 +171,8 @@ class EpisodeLog:
 
     def _acting(self, times_ns):
         """Return the delivered force acting from each time on (the latest stamped <= t)."""
-        stamps = np.asarray(self._stamps['applied'], dtype=np.int64)
-        values = np.array(self._values['applied'], dtype=float).reshape(-1, self._r)
+        stamps, values = self._channel('applied')
+        values = values.reshape(-1, self._r)
         index = np.searchsorted(stamps, times_ns, side='right') - 1
         acting = np.zeros((len(times_ns), self._r))
         acting[index >= 0] = values[index[index >= 0]]

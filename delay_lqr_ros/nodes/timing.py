@@ -129,6 +129,10 @@ class RealtimeLog:
         """Keep one message of a channel ('state', 'accel', 'ground', 'command', 'applied')."""
         self._samples[channel].append((stamp_ns, values))
 
+    def extend(self, channel, stamps_ns, values):
+        """Keep messages of a channel, ``stamps_ns`` (m,) [ns] with ``values`` (m, width)."""
+        self._samples[channel].extend(zip(np.asarray(stamps_ns).tolist(), values))
+
     def count(self):
         """Return the number of samples of the channels the plant publishes."""
         return min(len(self._samples[c]) for c in ('state', 'accel', 'ground'))

@@ -1,0 +1,335 @@
+"""The loop's messages in their serialized form: encoded and decoded without message objects.
+
+The loop topics carry the standard messages of :mod:`.messages`, but the
+nodes publish them serialized and take them with raw subscriptions: building
+and converting an rclpy message object costs about as much as the
+middleware's delivery itself, and the loop crosses three topics per sample.
+
+A :class:`WireFormat` is made once per topic from a template message that
+rclpy serializes itself; it finds where the stamp and the float64 values sit
+by serializing the template with marker values there, so no CDR layout is
+written by hand.  Encoding writes the stamp and values into a copy of those
+bytes.  A message whose other bytes differ from the template's (other joint
+names, a frame_id, another byte order) is not an error: :meth:`WireFormat.read`
+hands it to rclpy's ``deserialize_message`` and to the reader of
+:mod:`.messages`, whose checks say what is wrong with it, if anything.
+"""
+
+from math import isfinite
+import struct
+
+import numpy as np
+from rosidl_parser import definition
+from rclpy.serialization import deserialize_message, serialize_message
+
+from . import messages
+from ..core.discretization import NS_PER_S
+
+_STAMP = struct.Struct('<iI')
+_MARK_SEC, _MARK_NANOSEC = 0x12345678, 0x0FEDCBA9
+"""Marker stamp of the template (an unlikely pair, nanosec below 1e9)."""
+
+
+def _marker(i):
+    """Return the i-th marker value (distinct, exactly representable, unlikely)."""
+    return (1.0 + i / 1024.0) * 2.0 ** 900
+
+
+def _get(msg, path):
+    for name in path.split('.'):
+        msg = getattr(msg, name)
+    return msg
+
+
+def _set(msg, path, value):
+    *parents, name = path.split('.')
+    for parent in parents:
+        msg = getattr(msg, parent)
+    setattr(msg, name, value)
+
+
+class WireFormat:
+    """Where the stamp and the float64 values of one message layout sit in its serialization.
+
+    Parameters
+    ----------
+    template : message
+        A message with a ``header`` and everything but the stamp and the
+        values as they will be sent (joint names, frame_id, covariances);
+        its sequence fields have the length they will have.
+    fields : sequence of str
+        The float64 fields that carry the values, in the order they are
+        serialized: sequence fields (``'position'``) or scalars
+        (``'linear_acceleration.x'``).
+
+    Raises
+    ------
+    ValueError
+        If a marked field cannot be found once in the serialized template.
+    """
+
+    def __init__(self, template, fields):
+        self.msg_type = type(template)
+        marked = deserialize_message(serialize_message(template), self.msg_type)
+        marked.header.stamp.sec, marked.header.stamp.nanosec = _MARK_SEC, _MARK_NANOSEC
+        markers = []
+        for path in fields:
+            value = _get(template, path)
+            count = len(value) if hasattr(value, '__len__') else None
+            values = [_marker(len(markers) + i) for i in range(count or 1)]
+            markers += values
+            _set(marked, path, values if count is not None else values[0])
+        significant, end = _significant(marked)
+        # serialize_message's buffer can run past the message (4 bytes more for a JointState,
+        # uninitialised): what a publisher of the message object sends ends at `end`.
+        data = serialize_message(marked)[:end]
+        self.size = end
+        self.width = len(markers)
+        """Number of values."""
+        self._stamp_at = _find(data, _STAMP.pack(_MARK_SEC, _MARK_NANOSEC), 'header.stamp')
+        ranges, index = [], 0
+        for path in fields:
+            count = len(_get(marked, path)) if hasattr(_get(marked, path), '__len__') else 1
+            pattern = struct.pack(f'<{count}d', *markers[index:index + count])
+            ranges.append((_find(data, pattern, path), count, slice(index, index + count)))
+            index += count
+        if [at for at, _, _ in ranges] != sorted(at for at, _, _ in ranges):
+            raise ValueError(f'fields {fields}: not in the order they are serialized')
+        self._buffer = bytearray(data)
+        self._packers = [(struct.Struct(f'<{count}d').pack_into, at, part)
+                         for at, count, part in ranges]
+        layout, position = '<iI', self._stamp_at + _STAMP.size
+        for at, count, _ in ranges:
+            layout += f'{at - position}x{count}d'
+            position = at + 8 * count
+        self._unpack = struct.Struct(layout).unpack_from
+        marked_spans = [(self._stamp_at, self._stamp_at + _STAMP.size)] + [
+            (at, at + 8 * count) for at, count, _ in ranges]
+        self._static = [(begin, end, bytes(data[begin:end]))
+                        for begin, end in _subtract(significant, marked_spans)]
+        mask = np.zeros(self.size, dtype=bool)
+        for begin, end, _ in self._static:
+            mask[begin:end] = True
+        self._static_index = np.flatnonzero(mask)
+        self._static_bytes = np.frombuffer(data, np.uint8)[self._static_index]
+
+    def encode(self, stamp_ns, values):
+        """Return the serialized message stamped ``stamp_ns`` [ns] with ``values``.
+
+        Parameters
+        ----------
+        stamp_ns : int
+        values : array_like, shape (width,)
+
+        Returns
+        -------
+        bytes
+        """
+        if isinstance(values, np.ndarray):
+            values = values.tolist()
+        buffer = self._buffer
+        _STAMP.pack_into(buffer, self._stamp_at, *divmod(stamp_ns, NS_PER_S))
+        for pack_into, at, part in self._packers:
+            pack_into(buffer, at, *values[part])
+        return bytes(buffer)
+
+    def stamp(self, data):
+        """Return the stamp [ns] of a serialized message in this layout."""
+        sec, nanosec = _STAMP.unpack_from(data, self._stamp_at)
+        return sec * NS_PER_S + nanosec
+
+    def restamp(self, data, stamp_ns):
+        """Return a serialized message in this layout with its stamp set to ``stamp_ns`` [ns]."""
+        buffer = bytearray(data)
+        _STAMP.pack_into(buffer, self._stamp_at, *divmod(stamp_ns, NS_PER_S))
+        return bytes(buffer)
+
+    def decode(self, data):
+        """Return ``(stamp [ns], values)`` of a message in this layout with finite values.
+
+        Parameters
+        ----------
+        data : bytes
+            A serialized message (bytes past the end of the layout are ignored: the
+            serializer may pad the buffer).
+
+        Returns
+        -------
+        tuple or None
+            None if the message has another layout or a value that is not
+            finite (:meth:`reader` then says what is wrong).
+        """
+        if len(data) < self.size:
+            return None
+        for begin, end, expected in self._static:
+            if data[begin:end] != expected:
+                return None
+        sec, nanosec, *values = self._unpack(data, self._stamp_at)
+        # A NaN or an infinity makes the sum non-finite (an overflow only sends a message to
+        # the slower reader, which accepts it).
+        if not isfinite(sum(values)):
+            return None
+        return sec * NS_PER_S + nanosec, np.array(values)
+
+    def reader(self, read):
+        """Return a reader of serialized messages for :class:`.faults.InputGuard`.
+
+        Parameters
+        ----------
+        read : callable
+            ``read(msg) -> (stamp [ns], values)`` of the message object,
+            raising ``messages.MessageError`` (a ``messages.read_*`` function).
+
+        Returns
+        -------
+        callable
+            ``reader(data) -> (stamp [ns], values)``: :meth:`decode`, or
+            ``read`` of the deserialized message for another layout.
+        """
+        decode, msg_type = self.decode, self.msg_type
+
+        def read_serialized(data):
+            sample = decode(data)
+            if sample is None:
+                return read(deserialize_message(data, msg_type))
+            return sample
+        return read_serialized
+
+    def decode_many(self, messages):
+        """Decode serialized messages at once, as :meth:`decode` does one.
+
+        Parameters
+        ----------
+        messages : sequence of bytes
+
+        Returns
+        -------
+        stamps : ndarray of int64, shape (m,)
+        values : ndarray, shape (m, width)
+        decoded : ndarray of bool, shape (m,)
+            False where :meth:`decode` would return None (those rows are zero).
+        """
+        m = len(messages)
+        size = self.size
+        decoded = np.fromiter((len(data) >= size for data in messages), bool, m)
+        stamps = np.zeros(m, dtype=np.int64)
+        values = np.zeros((m, self.width))
+        rows = np.flatnonzero(decoded)
+        if not rows.size:
+            return stamps, values, decoded
+        block = np.frombuffer(b''.join(messages[i][:size] for i in rows), np.uint8).reshape(
+            -1, size)
+        at = self._stamp_at
+        sec = block[:, at:at + 4].copy().view('<i4')[:, 0].astype(np.int64)
+        nanosec = block[:, at + 4:at + 8].copy().view('<u4')[:, 0].astype(np.int64)
+        found = np.concatenate([block[:, at:at + 8 * count].copy().view('<f8')
+                                for _, at, part in self._packers
+                                for count in [part.stop - part.start]], axis=1)
+        fits = (np.all(block[:, self._static_index] == self._static_bytes, axis=1)
+                & np.isfinite(found).all(axis=1))
+        rows = rows[fits]
+        decoded[:] = False
+        decoded[rows] = True
+        stamps[rows] = (sec * NS_PER_S + nanosec)[fits]
+        values[rows] = found[fits]
+        return stamps, values, decoded
+
+
+def _find(data, pattern, what):
+    """Return where ``pattern`` is in ``data``; it must be there exactly once."""
+    at = data.find(pattern)
+    if at < 0 or data.find(pattern, at + 1) >= 0:
+        raise ValueError(f'{what}: not found once in the serialized template')
+    return at
+
+
+_SIZES = {'boolean': 1, 'octet': 1, 'char': 1, 'int8': 1, 'uint8': 1, 'int16': 2,
+          'uint16': 2, 'int32': 4, 'uint32': 4, 'float': 4, 'int64': 8, 'uint64': 8,
+          'double': 8}
+ENCAPSULATION = 4
+"""Bytes of the CDR encapsulation header; alignment counts from its end."""
+
+
+def _significant(msg):
+    """Return the spans of ``msg``'s serialization that are not alignment padding, and its end.
+
+    Returns
+    -------
+    spans : list of (int, int)
+        (begin, end) byte offsets, merged where they touch.
+    end : int
+        Where the serialized message ends.
+
+    The serializer leaves padding bytes as it finds them, so they differ
+    between two serializations of one message.  CDR aligns each primitive to
+    its size; strings and sequences start with a uint32 length.
+    """
+    spans = [(0, ENCAPSULATION)]
+
+    def put(position, size, count=1):
+        begin = position + (-(position - ENCAPSULATION)) % size
+        spans.append((begin, begin + size * count))
+        return begin + size * count
+
+    def item(kind, value, position):
+        if isinstance(kind, definition.BasicType):
+            return put(position, _SIZES[kind.typename])
+        if isinstance(kind, definition.AbstractString):
+            return put(put(position, 4), 1, len(value.encode()) + 1)
+        if isinstance(kind, definition.NamespacedType):
+            return fields(value, position)
+        if isinstance(kind, definition.AbstractNestedType):
+            if not isinstance(kind, definition.Array):
+                position = put(position, 4)
+            for element in value:
+                position = item(kind.value_type, element, position)
+            return position
+        raise ValueError(f'{type(kind).__name__}: not a supported field type')
+
+    def fields(msg, position):
+        for name, kind in zip(msg.get_fields_and_field_types(), type(msg).SLOT_TYPES):
+            position = item(kind, getattr(msg, name), position)
+        return position
+
+    end = fields(msg, ENCAPSULATION)
+    merged = []
+    for begin, end in spans:
+        if merged and merged[-1][1] == begin:
+            merged[-1] = (merged[-1][0], end)
+        else:
+            merged.append((begin, end))
+    return merged, end
+
+
+def _subtract(spans, holes):
+    """Return ``spans`` without the byte ranges of ``holes`` (both sorted (begin, end))."""
+    result = []
+    for begin, end in spans:
+        for hole_begin, hole_end in holes:
+            if hole_begin < end and hole_end > begin:
+                if hole_begin > begin:
+                    result.append((begin, hole_begin))
+                begin = max(begin, hole_end)
+        if begin < end:
+            result.append((begin, end))
+    return result
+
+
+def state_format(n):
+    """Return the WireFormat of the state of an n-story building (values: Z, (2n,))."""
+    return WireFormat(messages.state_message(0, np.zeros(2 * n)), ('position', 'velocity'))
+
+
+def force_format(r):
+    """Return the WireFormat of an actuator force message of r actuators (values: (r,))."""
+    return WireFormat(messages.force_message(0, np.zeros(r)), ('effort',))
+
+
+def floor_acceleration_format(n):
+    """Return the WireFormat of the floor accelerations of n floors (values: (n,))."""
+    return WireFormat(messages.floor_acceleration_message(0, np.zeros(n)), ('effort',))
+
+
+def ground_format():
+    """Return the WireFormat of the ground accelerometer (values: (1,))."""
+    return WireFormat(messages.ground_message(0, 0.0), ('linear_acceleration.x',))
