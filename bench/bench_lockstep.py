@@ -9,13 +9,16 @@ Prints one table of lockstep samples per second over the El Centro episode
     (``python -m delay_lqr_ros.nodes.<node> --ros-args --params-file <yaml>``);
 ``loop (a)``
     four bare nodes with exactly the stack's traffic (topics, message types,
-    QoS, publishers, subscribers, ``/clock`` and the use_sim_time ``/clock``
-    subscription of every node, the recorder on every loop topic, the
-    episode-end and peaks topics) whose callbacks only forward: the
-    middleware's ceiling for this topic design, in one and in four processes;
+    QoS, publishers, subscribers, the loop messages serialized and taken by
+    raw subscriptions, ``/clock`` every clock period and the use_sim_time
+    ``/clock`` subscription of every node, the recorder on every loop topic,
+    the episode-end and peaks topics) whose callbacks only forward
+    (re-stamping prebuilt bytes): the middleware's ceiling for this topic
+    design, in one and in four processes;
 ``loop (b)``
     a three-hop ping-pong plant -> controller -> delay -> plant, nothing else
-    (no /clock, no recorder, no parameter services, no rosout).
+    (message objects, no /clock, no recorder, no parameter services, no
+    rosout).
 
 each with the wall clock (``use_sim_time`` false) and with sim time where it
 applies, and under every executor rclpy has: SingleThreadedExecutor,

@@ -15,6 +15,7 @@ from conftest import require_rclpy
 require_rclpy()
 
 from rclpy.node import Node  # noqa: E402
+from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Empty, String  # noqa: E402
 
@@ -174,3 +175,21 @@ def test_peaks_topic_at_the_end_and_on_request(setup):
     k = partial['samples']
     np.testing.assert_allclose(partial['drift_m'], np.max(np.abs(ref.drift[:k]), axis=0),
                                rtol=RTOL)
+
+
+@pytest.mark.parametrize('clock_period, every', [(0.0, 1), (0.003, 2), (0.01, 5)])
+def test_clock_steps_by_clock_period_and_reaches_the_episode_end(setup, clock_period, every):
+    setup = setup.with_changes(duration=0.1)
+    samples, period_ns = setup.n_samples, seconds_to_ns(setup.sample_period)
+    ticks = []
+    with Episode(setup, overrides={'plant': {'clock_period': clock_period}}) as episode:
+        listener = episode.add_node(Node('clock_listener', **episode.node_options))
+        listener.create_subscription(
+            Clock, '/clock', lambda msg: ticks.append(msg.clock.sec * 10**9 + msg.clock.nanosec),
+            1000)
+        result = episode.run()
+        episode.spin_until(lambda: ticks and ticks[-1] == samples * period_ns, timeout=5.0)
+    # /clock at sample 0, then at the first sample clock_period after the previous tick, and
+    # the end time N T; the loop itself does not depend on it.
+    assert ticks == [k * period_ns for k in range(0, samples, every)] + [samples * period_ns]
+    assert_same_peaks(result.summary(), reference(setup).peaks())

@@ -2,7 +2,8 @@
 
 Each command on ``actuator_command`` (stamped with its sample time kT) is
 forwarded on ``applied_force`` stamped kT + lambda, the instant it reaches the
-structure, fractional periods included.  Forces are never reordered: the out
+structure, fractional periods included (its forces in a message of the loop's
+own layout, names ``actuator_1..r``).  Forces are never reordered: the out
 stamp is max(kT + lambda, previous out stamp), so a shorter delay set mid-run
 cannot make a force overtake an earlier one.
 
