@@ -7,10 +7,13 @@ middleware's delivery itself, and the loop crosses three topics per sample.
 
 A :class:`WireFormat` is made once per topic from a template message that
 rclpy serializes itself; it finds where the stamp and the float64 values sit
-by serializing the template with marker values there, so no CDR layout is
-written by hand.  Encoding writes the stamp and values into a copy of those
-bytes.  A message whose other bytes differ from the template's (other joint
-names, a frame_id, another byte order) is not an error: :meth:`WireFormat.read`
+by serializing the template with marker values there, so the serializer, not
+this module, decides the layout.  Only the alignment padding is computed here
+(CDR aligns each primitive to its size): the serializer leaves those bytes
+uninitialised, so they differ between publishers and are not compared.
+Encoding writes the stamp and values into a copy of the template's bytes.  A
+message whose other bytes differ from the template's (other joint names, a
+frame_id, another byte order) is not an error: :meth:`WireFormat.reader`
 hands it to rclpy's ``deserialize_message`` and to the reader of
 :mod:`.messages`, whose checks say what is wrong with it, if anything.
 """
