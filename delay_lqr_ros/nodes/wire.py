@@ -101,6 +101,7 @@ class WireFormat:
         self._buffer = bytearray(data)
         self._packers = [(struct.Struct(f'<{count}d').pack_into, at, part)
                          for at, count, part in ranges]
+        self._value_spans = [(at, count) for at, count, _ in ranges]
         layout, position = '<iI', self._stamp_at + _STAMP.size
         for at, count, _ in ranges:
             layout += f'{at - position}x{count}d'
@@ -226,8 +227,7 @@ class WireFormat:
         sec = block[:, at:at + 4].copy().view('<i4')[:, 0].astype(np.int64)
         nanosec = block[:, at + 4:at + 8].copy().view('<u4')[:, 0].astype(np.int64)
         found = np.concatenate([block[:, at:at + 8 * count].copy().view('<f8')
-                                for _, at, part in self._packers
-                                for count in [part.stop - part.start]], axis=1)
+                                for at, count in self._value_spans], axis=1)
         fits = (np.all(block[:, self._static_index] == self._static_bytes, axis=1)
                 & np.isfinite(found).all(axis=1))
         rows = rows[fits]
