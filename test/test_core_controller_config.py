@@ -24,6 +24,24 @@ def test_retune_keeps_the_issued_history():
     assert law.command(np.zeros(2))[0] == -(issued[0] + 10 * issued[1] + 100 * issued[2])
 
 
+def test_law_matches_the_sum_over_its_issued_commands_past_the_buffer_length():
+    # Retuning between l = 3, 5 and 1 while the ring of 5 commands wraps many times.
+    rng = np.random.default_rng(7)
+    law = DelayCompensatedLaw(Design(0.0, 0, 0.0, rng.normal(size=(2, 4))), 4, 2, capacity=5)
+    issued = []
+    for k in range(40):
+        if k % 9 == 0:
+            lag = (3, 5, 1, 0)[k // 9 % 4]
+            gain = rng.normal(size=(2, 4 + 2 * lag))
+            law.retune(Design(0.002 * lag, lag, 0.0, gain))
+        z = rng.normal(size=4)
+        expected = -gain[:, :4] @ z - sum(
+            (gain[:, 4 + 2 * i:6 + 2 * i] @ issued[k - lag + i]
+             for i in range(lag) if k - lag + i >= 0), np.zeros(2))
+        issued.append(law.command(z))
+        np.testing.assert_allclose(issued[-1], expected, rtol=1e-12, atol=1e-12)
+
+
 def test_law_errors():
     law = DelayCompensatedLaw(Design(0.0, 0, 0.0, np.array([[1.0, 0.0]])), 2, 1, capacity=1)
     with pytest.raises(ControlLawError, match='state: expected 2 finite values'):

@@ -5,6 +5,7 @@ import pytest
 from scipy.linalg import expm
 
 from delay_lqr_ros.core.controller import DelayCompensatedLaw
+from delay_lqr_ros.core.finite import all_finite
 from delay_lqr_ros.core.lqr import design_gain
 from delay_lqr_ros.core.simulation import simulate
 
@@ -119,3 +120,9 @@ def test_applied_force_is_the_delayed_command(setup, ground):
     result = simulate(setup.building, setup.sample_period, ground, d, 0.01)
     np.testing.assert_array_equal(result.applied[5:], result.command[:-5])
     assert not result.applied[:5].any()
+
+
+@pytest.mark.parametrize('values', [[], [0.0], [1e308, 1e308], [-1e308, -1e308, 1.0],
+                                    [np.nan], [1.0, np.inf], [np.inf, -np.inf], [1e308, np.nan]])
+def test_all_finite_agrees_with_numpy_also_when_the_sum_overflows(values):
+    assert all_finite(values) == bool(np.isfinite(values).all())

@@ -2,6 +2,8 @@
 
 import numpy as np
 
+from .finite import all_finite
+
 
 class ControlLawError(ValueError):
     """A state or a design the control law cannot use."""
@@ -29,7 +31,11 @@ class DelayCompensatedLaw:
     def __init__(self, design, n_state, r, capacity=0):
         self._n_state = n_state
         self._r = r
-        self._issued = np.zeros((max(capacity, design.l), r))
+        self._capacity = max(capacity, design.l)
+        # A ring of the issued commands, each written twice (at i and i + capacity), so
+        # that the last l commands are always one contiguous slice, oldest first.
+        self._issued = np.zeros((2 * self._capacity, r))
+        self._next = 0
         self.retune(design)
 
     @property
@@ -40,7 +46,7 @@ class DelayCompensatedLaw:
     @property
     def capacity(self):
         """How many past commands are kept."""
-        return self._issued.shape[0]
+        return self._capacity
 
     def retune(self, design):
         """Use a new design from the next command on; the history is kept.
@@ -57,8 +63,9 @@ class DelayCompensatedLaw:
             raise ControlLawError(
                 f'design delay needs {design.l} past commands but only {self.capacity} are kept')
         self._design = design
-        self._state_gain = design.gain[:, :self._n_state]
-        self._history_gain = design.gain[:, self._n_state:]
+        self._periods = design.l
+        self._state_gain = np.ascontiguousarray(design.gain[:, :self._n_state])
+        self._history_gain = np.ascontiguousarray(design.gain[:, self._n_state:])
 
     def command(self, z):
         """Compute and record the command for the state ``z``.
@@ -74,15 +81,16 @@ class DelayCompensatedLaw:
             Command [N].
         """
         z = np.asarray(z, dtype=float)
-        if z.shape != (self._n_state,) or not np.isfinite(z).all():
+        if z.shape != (self._n_state,) or not all_finite(z.tolist()):
             raise ControlLawError(f'state: expected {self._n_state} finite values, got {z}')
-        u = -(self._state_gain @ z)
-        periods = self._design.l
+        u = -self._state_gain.dot(z)
+        periods = self._periods
         if periods:
-            u -= self._history_gain @ self._issued[self.capacity - periods:].ravel()
-        if not np.isfinite(u).all():
+            end = self._next + self._capacity
+            u -= self._history_gain.dot(self._issued[end - periods:end].ravel())
+        if not all_finite(u.tolist()):
             raise ControlLawError(f'command is not finite: {u}')
-        if self.capacity:
-            self._issued[:-1] = self._issued[1:]
-            self._issued[-1] = u
+        if self._capacity:
+            self._issued[self._next] = self._issued[self._next + self._capacity] = u
+            self._next = (self._next + 1) % self._capacity
         return u

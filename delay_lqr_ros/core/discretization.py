@@ -143,7 +143,22 @@ class SampleIntegrator:
         self.period_ns = seconds_to_ns(sample_period)
         if self.period_ns <= 0:
             raise DelayError(f'sample period must be > 0 s, got {sample_period!r}')
-        self._segments = {}
+        self._blocks = {}
+
+    def _block(self, duration_ns):
+        """Return [F G w_ground w_slope] of a segment, shape (N, N + r + 2): see segment()."""
+        block = self._blocks.get(duration_ns)
+        if block is None:
+            n, r = self._b.shape
+            # State [Z; u; ag; ag'] with u, ag' constant over the segment.
+            augmented = np.zeros((n + r + 2, n + r + 2))
+            augmented[:n, :n] = self._a
+            augmented[:n, n:n + r] = self._b
+            augmented[:n, n + r] = self._e
+            augmented[n + r, n + r + 1] = 1.0
+            block = np.ascontiguousarray(expm(augmented * (duration_ns / NS_PER_S))[:n])
+            self._blocks[duration_ns] = block
+        return block
 
     def segment(self, duration_ns):
         """Return the transition of a segment of constant force.
@@ -164,19 +179,9 @@ class SampleIntegrator:
         w_slope : ndarray, shape (N,)
             Weight of its slope [m/s^3].
         """
-        cached = self._segments.get(duration_ns)
-        if cached is None:
-            n, r = self._b.shape
-            # State [Z; u; ag; ag'] with u, ag' constant over the segment.
-            block = np.zeros((n + r + 2, n + r + 2))
-            block[:n, :n] = self._a
-            block[:n, n:n + r] = self._b
-            block[:n, n + r] = self._e
-            block[n + r, n + r + 1] = 1.0
-            phi = expm(block * (duration_ns / NS_PER_S))
-            cached = (phi[:n, :n], phi[:n, n:n + r], phi[:n, n + r], phi[:n, n + r + 1])
-            self._segments[duration_ns] = cached
-        return cached
+        block = self._block(duration_ns)
+        n, r = self._b.shape
+        return block[:, :n], block[:, n:n + r], block[:, n + r], block[:, n + r + 1]
 
     def step(self, z, g0, g1, segments):
         """Advance the state by one sampling period.
@@ -196,17 +201,22 @@ class SampleIntegrator:
         ndarray, shape (N,)
             State at the end of the sample.
         """
-        if sum(duration for duration, _ in segments) != self.period_ns:
-            raise DelayError(
-                f'segment durations must add up to the sample period ({self.period_ns} ns), '
-                f'got {[duration for duration, _ in segments]}')
+        n, r = self._b.shape
         slope = (g1 - g0) / (self.period_ns / NS_PER_S)
+        # One product per segment: [F G w_ground w_slope] @ [Z; u; ground at its start; slope].
+        inputs = np.empty(n + r + 2)
+        inputs[n + r + 1] = slope
         start_ns = 0
         for duration_ns, force in segments:
             if duration_ns == 0:
                 continue
-            f, g, w_ground, w_slope = self.segment(duration_ns)
-            ground = g0 + slope * (start_ns / NS_PER_S)
-            z = f @ z + g @ force + w_ground * ground + w_slope * slope
+            inputs[:n] = z
+            inputs[n:n + r] = force
+            inputs[n + r] = g0 + slope * (start_ns / NS_PER_S)
+            z = self._block(duration_ns).dot(inputs)
             start_ns += duration_ns
+        if start_ns != self.period_ns:
+            raise DelayError(
+                f'segment durations must add up to the sample period ({self.period_ns} ns), '
+                f'got {[duration for duration, _ in segments]}')
         return z

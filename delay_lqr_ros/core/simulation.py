@@ -11,6 +11,7 @@ import numpy as np
 
 from .controller import DelayCompensatedLaw
 from .discretization import decompose_delay, SampleIntegrator, seconds_to_ns
+from .finite import all_finite
 from .stability import spectral_radius
 
 DIVERGENCE_DRIFT = 1.0
@@ -26,8 +27,9 @@ def is_diverged(z, limit=DIVERGENCE_DRIFT):
     """
     z = np.asarray(z)
     n = z.shape[-1] // 2
-    if z.ndim == 1:  # the nodes' per-sample check: the array methods are the cheap ones
-        return not (np.isfinite(z).all() and np.abs(z[:n]).max(initial=0.0) <= limit)
+    if z.ndim == 1:  # the nodes' per-sample check: Python floats are the cheap ones
+        values = z.tolist()
+        return not (all_finite(values) and max(map(abs, values[:n]), default=0.0) <= limit)
     return ~np.isfinite(z).all(axis=-1) | (np.abs(z[..., :n]).max(axis=-1) > limit)
 
 

@@ -1,0 +1,25 @@
+"""Finiteness of the short vectors of one sample, checked cheaply.
+
+numpy's ``isfinite(v).all()`` costs a few microseconds on a vector of six
+entries, more than the rest of a sample's arithmetic; the loop checks
+Python floats instead.
+"""
+
+from math import isfinite
+
+
+def all_finite(values):
+    """Return True if every value is finite (no NaN, no infinity).
+
+    Parameters
+    ----------
+    values : sequence of float
+        E.g. ``array.tolist()`` of a 1-D array.
+
+    Returns
+    -------
+    bool
+    """
+    # A NaN or an infinity makes the sum non-finite; a sum of finite values that overflows
+    # is told apart by looking at each.
+    return isfinite(sum(values)) or all(map(isfinite, values))
