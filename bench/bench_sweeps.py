@@ -20,7 +20,8 @@ import time
 import numpy as np
 
 from delay_lqr_ros import experiments
-from delay_lqr_ros.core.batch import blas_single_threaded, design_gains
+from delay_lqr_ros.core.batch import design_gains
+from delay_lqr_ros.core.blas import blas_single_threaded
 from delay_lqr_ros.core.config import load_setup
 from delay_lqr_ros.core.ground_motion import episode_ground
 from delay_lqr_ros.core.simulation import simulate

@@ -22,8 +22,8 @@ import os
 import numpy as np
 from scipy.optimize import brentq
 
-from .core.batch import (blas_single_threaded, delay_margins, design_gains, simulate_many,
-                         spectral_radii)
+from .core.batch import delay_margins, design_gains, simulate_many, spectral_radii
+from .core.blas import blas_single_threaded
 from .core.ground_motion import episode_ground
 from .core.lqr import design_gain
 from .core.simulation import simulate

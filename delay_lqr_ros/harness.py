@@ -18,6 +18,7 @@ import time
 from rclpy.context import Context
 from rclpy.parameter import Parameter
 
+from .core.blas import blas_single_threaded
 from .core.config import load_setup
 from .core.stability import spectral_radius
 from .nodes.controller import ControllerNode
@@ -219,8 +220,9 @@ class Episode:
                 f'{self.plant.sample} (finished: {self.plant.finished})')
         result = self.recorder.done.result()
         design = self.controller.design
-        rho = 0.0 if design is None else spectral_radius(
-            self.setup.building, self.setup.sample_period, design, self.delay.delay)
+        with blas_single_threaded():  # no BLAS worker left spinning into the next episode
+            rho = 0.0 if design is None else spectral_radius(
+                self.setup.building, self.setup.sample_period, design, self.delay.delay)
         return replace(result, stable=result.diverged_at is None and rho < 1.0,
                        spectral_radius=rho, wall_time=wall_time, dropped=self.dropped)
 

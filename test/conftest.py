@@ -128,7 +128,7 @@ def ros_context():
 @pytest.fixture(scope='session', autouse=True)
 def one_blas_thread():
     """Run the whole suite on one BLAS thread: threaded BLAS is slower on these small matrices."""
-    from delay_lqr_ros.core.batch import blas_single_threaded
+    from delay_lqr_ros.core.blas import blas_single_threaded
 
     with blas_single_threaded():
         yield

@@ -11,14 +11,12 @@ divergence test and peak summary, so its peaks equal those of
 
 The stability checks (one eigenvalue problem of size 2n + l r per case)
 and the gains dominate long sweeps.  Everything here runs with BLAS limited
-to one thread (threadpoolctl): for matrices this small, OpenBLAS's threads
-only cost, and on a busy two-core machine they make an eigenvalue problem or
-a gain synthesis 7 to 90 times slower.
+to one thread (see :mod:`.blas`).
 """
 
 import numpy as np
-from threadpoolctl import threadpool_limits
 
+from .blas import blas_single_threaded
 from .discretization import NS_PER_S, SampleIntegrator
 from .lqr import design_gain
 from .simulation import force_schedule, is_diverged, peaks, saturate
@@ -29,15 +27,6 @@ _PROGRESS_EVERY = 100
 
 class BatchError(ValueError):
     """Cases that cannot be run together."""
-
-
-def blas_single_threaded():
-    """Return a context in which BLAS and LAPACK run on one thread.
-
-    The matrices of a sweep are small (at most 2n + l r = 206 for the paper's
-    longest delay); threads only add overhead.
-    """
-    return threadpool_limits(limits=1, user_api='blas')
 
 
 def design_gains(building, sample_period, q, r, design_delays, method='predictor'):

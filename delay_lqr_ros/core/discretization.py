@@ -16,6 +16,8 @@ import math
 import numpy as np
 from scipy.linalg import expm
 
+from .blas import blas_single_threaded
+
 NS_PER_S = 1_000_000_000
 _INTEGER_TOLERANCE = 1e-9
 
@@ -156,7 +158,8 @@ class SampleIntegrator:
             augmented[:n, n:n + r] = self._b
             augmented[:n, n + r] = self._e
             augmented[n + r, n + r + 1] = 1.0
-            block = np.ascontiguousarray(expm(augmented * (duration_ns / NS_PER_S))[:n])
+            with blas_single_threaded():
+                block = np.ascontiguousarray(expm(augmented * (duration_ns / NS_PER_S))[:n])
             self._blocks[duration_ns] = block
         return block
 

@@ -166,7 +166,7 @@ def simulate(building, sample_period, ground, design=None, actual_delay=0.0, for
         else:
             segments = [(integrator.period_ns, first)]
         applied[k] = first
-        accel[k] = ca @ z + da @ first
+        accel[k] = ca.dot(z) + da.dot(first)
         z = integrator.step(z, ground[k], ground[k + 1], segments)
 
     end = n_samples if diverged_at is None else diverged_at

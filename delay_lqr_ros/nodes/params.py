@@ -21,6 +21,7 @@ from rcl_interfaces.msg import (
     FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult)
 
 from .schedule import RELEASE_MARGIN, WATCHDOG_ACTIONS
+from ..core.blas import blas_single_threaded
 from ..core.config import load_setup
 from ..core.discretization import decompose_delay, NS_PER_S, seconds_to_ns
 from ..core.ground_motion import bundled_records, episode_ground, load_record
@@ -471,7 +472,10 @@ def check_controller(values):
             f"gain_method: expected one of {METHODS}, got {values['gain_method']!r}")
     q = weight_matrix('q', values['q'], 2 * building.n)
     r = weight_matrix('r', values['r'], building.r)
-    design = design_gain(building, period, q, r, delay, values['gain_method'])
+    # On OpenBLAS's threads, a design leaves a worker spinning for about 0.1 s, on a core the
+    # loop needs (a gain retuned mid-episode, or the episode that starts right after).
+    with blas_single_threaded():
+        design = design_gain(building, period, q, r, delay, values['gain_method'])
     capacity, _ = decompose_delay(longest, period)
     return ControllerConfig(common, design, capacity, values['enabled'])
 

@@ -297,7 +297,7 @@ class PlantNode(Node):
         self._acting = force
         clipped = self._clip(segments)
         self._accel_pub.publish(self._accel_wire.encode(
-            k * period, self._ca @ self._z + self._da @ clipped[0][1]))
+            k * period, self._ca.dot(self._z) + self._da.dot(clipped[0][1])))
         if self._step(clipped):
             self._publish_sample()
 
@@ -351,7 +351,7 @@ class PlantNode(Node):
         self._state_pub.publish(self._state_wire.encode(time_ns, self._z))
         self._ground_pub.publish(self._ground_wire.encode(time_ns, (self._ground[k],)))
         self._accel_pub.publish(self._accel_wire.encode(
-            time_ns, self._ca @ self._z + self._da @ acting))
+            time_ns, self._ca.dot(self._z) + self._da.dot(acting)))
 
     def _tick(self):
         """Complete every sample whose end has passed (more than one after a missed tick)."""

@@ -19,6 +19,7 @@ hands it to rclpy's ``deserialize_message`` and to the reader of
 """
 
 from math import isfinite
+from operator import itemgetter
 import struct
 
 import numpy as np
@@ -102,15 +103,24 @@ class WireFormat:
         self._packers = [(struct.Struct(f'<{count}d').pack_into, at, part)
                          for at, count, part in ranges]
         self._value_spans = [(at, count) for at, count, _ in ranges]
-        layout, position = '<iI', self._stamp_at + _STAMP.size
-        for at, count, _ in ranges:
-            layout += f'{at - position}x{count}d'
-            position = at + 8 * count
-        self._unpack = struct.Struct(layout).unpack_from
         marked_spans = [(self._stamp_at, self._stamp_at + _STAMP.size)] + [
             (at, at + 8 * count) for at, count, _ in ranges]
         self._static = [(begin, end, bytes(data[begin:end]))
                         for begin, end in _subtract(significant, marked_spans)]
+        # One unpack of the whole layout gives the static spans, the stamp and the values.
+        spans = sorted(
+            [(begin, end, f'{end - begin}s', 's') for begin, end, _ in self._static]
+            + [(self._stamp_at, self._stamp_at + _STAMP.size, 'iI', 'tt')]
+            + [(at, at + 8 * count, f'{count}d', 'v' * count) for at, count, _ in ranges])
+        layout, position, kinds = '<', 0, ''
+        for begin, end, code, kind in spans:
+            layout += f'{begin - position}x{code}'
+            kinds += kind
+            position = end
+        self._unpack = struct.Struct(layout).unpack_from
+        self._take_static, self._take_stamp, self._take_values = (
+            _getter([i for i, k in enumerate(kinds) if k == kind]) for kind in 'stv')
+        self._expected = tuple(expected for _, _, expected in self._static)
         mask = np.zeros(self.size, dtype=bool)
         for begin, end, _ in self._static:
             mask[begin:end] = True
@@ -165,10 +175,11 @@ class WireFormat:
         """
         if len(data) < self.size:
             return None
-        for begin, end, expected in self._static:
-            if data[begin:end] != expected:
-                return None
-        sec, nanosec, *values = self._unpack(data, self._stamp_at)
+        parts = self._unpack(data)
+        if self._take_static(parts) != self._expected:
+            return None
+        sec, nanosec = self._take_stamp(parts)
+        values = self._take_values(parts)
         # A NaN or an infinity makes the sum non-finite (an overflow only sends a message to
         # the slower reader, which accepts it).
         if not isfinite(sum(values)):
@@ -215,14 +226,18 @@ class WireFormat:
         """
         m = len(messages)
         size = self.size
-        decoded = np.fromiter((len(data) >= size for data in messages), bool, m)
         stamps = np.zeros(m, dtype=np.int64)
         values = np.zeros((m, self.width))
-        rows = np.flatnonzero(decoded)
+        if set(map(len, messages)) <= {size}:  # what the nodes send: no copy per message
+            rows = np.arange(m)
+            joined = b''.join(messages)
+        else:
+            rows = np.flatnonzero(np.fromiter(map(size.__le__, map(len, messages)), bool, m))
+            joined = b''.join(messages[i][:size] for i in rows)
+        decoded = np.zeros(m, dtype=bool)
         if not rows.size:
             return stamps, values, decoded
-        block = np.frombuffer(b''.join(messages[i][:size] for i in rows), np.uint8).reshape(
-            -1, size)
+        block = np.frombuffer(joined, np.uint8).reshape(-1, size)
         at = self._stamp_at
         sec = block[:, at:at + 4].copy().view('<i4')[:, 0].astype(np.int64)
         nanosec = block[:, at + 4:at + 8].copy().view('<u4')[:, 0].astype(np.int64)
@@ -231,11 +246,16 @@ class WireFormat:
         fits = (np.all(block[:, self._static_index] == self._static_bytes, axis=1)
                 & np.isfinite(found).all(axis=1))
         rows = rows[fits]
-        decoded[:] = False
         decoded[rows] = True
         stamps[rows] = (sec * NS_PER_S + nanosec)[fits]
         values[rows] = found[fits]
         return stamps, values, decoded
+
+
+def _getter(indices):
+    """Return a function taking the items at ``indices`` of a tuple, always as a tuple."""
+    get = itemgetter(*indices)
+    return get if len(indices) > 1 else lambda items: (get(items),)
 
 
 def _find(data, pattern, what):
