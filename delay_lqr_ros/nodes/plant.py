@@ -153,7 +153,8 @@ class PlantNode(Node):
         self._ground_wire = ground_format()
         self._read_force = force_format(r).reader(lambda msg: read_force(msg, r))
         self._next_clock_ns = 0
-        self._ground = config.ground
+        self._period_ns = self._integrator.period_ns
+        self._ground = config.ground.tolist()  # Python floats: cheaper per sample
         self._samples = len(config.ground) - 1
         self._k = 0
         self._z = np.zeros(2 * building.n)
@@ -246,10 +247,11 @@ class PlantNode(Node):
             f'{limit:g} s: {why}'))
 
     def _publish_sample(self):
-        time_ns = self._k * self._integrator.period_ns
+        k = self._k
+        time_ns = k * self._period_ns
         if time_ns >= self._next_clock_ns:
             self._publish_clock(time_ns)
-        self._ground_pub.publish(self._ground_wire.encode(time_ns, (self._ground[self._k],)))
+        self._ground_pub.publish(self._ground_wire.encode(time_ns, (self._ground[k],)))
         self._state_pub.publish(self._state_wire.encode(time_ns, self._z))
 
     def _publish_clock(self, time_ns):
@@ -272,7 +274,7 @@ class PlantNode(Node):
                                                   'for later samples already')
             return
         force = self._guard.read(topic, self._read_force, msg, MONOTONIC,
-                                 earliest=self._k * self._integrator.period_ns)
+                                 earliest=self._k * self._period_ns)
         if force is None:
             return
         self._pending.append(force)
@@ -282,8 +284,9 @@ class PlantNode(Node):
 
     def _advance(self):
         """Complete sample k: floor accelerations at kT+, then integrate to Z(k+1)."""
-        k, period = self._k, self._integrator.period_ns
-        start, end = k * period, (k + 1) * period
+        k, period = self._k, self._period_ns
+        start = k * period
+        end = start + period
         pending = self._pending
         while pending and pending[0][0] <= start:
             self._acting = pending.popleft()[1]
@@ -295,10 +298,10 @@ class PlantNode(Node):
             start, force = stamp, following
         segments.append((end - start, force))
         self._acting = force
-        clipped = self._clip(segments)
+        segments = self._clip(segments)
         self._accel_pub.publish(self._accel_wire.encode(
-            k * period, self._ca.dot(self._z) + self._da.dot(clipped[0][1])))
-        if self._step(clipped):
+            k * period, self._ca.dot(self._z) + self._da.dot(segments[0][1])))
+        if self._step(segments):
             self._publish_sample()
 
     def _clip(self, segments):

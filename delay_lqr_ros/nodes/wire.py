@@ -99,33 +99,42 @@ class WireFormat:
             index += count
         if [at for at, _, _ in ranges] != sorted(at for at, _, _ in ranges):
             raise ValueError(f'fields {fields}: not in the order they are serialized')
-        self._buffer = bytearray(data)
-        self._packers = [(struct.Struct(f'<{count}d').pack_into, at, part)
-                         for at, count, part in ranges]
         self._value_spans = [(at, count) for at, count, _ in ranges]
         marked_spans = [(self._stamp_at, self._stamp_at + _STAMP.size)] + [
             (at, at + 8 * count) for at, count, _ in ranges]
         self._static = [(begin, end, bytes(data[begin:end]))
                         for begin, end in _subtract(significant, marked_spans)]
-        # One unpack of the whole layout gives the static spans, the stamp and the values.
+        # One struct for the whole layout: unpacking it gives the static spans, the stamp and
+        # the values, packing it (the padding as zeros) encodes a message.
         spans = sorted(
             [(begin, end, f'{end - begin}s', 's') for begin, end, _ in self._static]
             + [(self._stamp_at, self._stamp_at + _STAMP.size, 'iI', 'tt')]
             + [(at, at + 8 * count, f'{count}d', 'v' * count) for at, count, _ in ranges])
-        layout, position, kinds = '<', 0, ''
+        layout, position, kinds, value_slots = '<', 0, '', []
         for begin, end, code, kind in spans:
             layout += f'{begin - position}x{code}'
+            if kind[0] == 'v':
+                value_slots.append(len(kinds))
             kinds += kind
             position = end
-        self._unpack = struct.Struct(layout).unpack_from
+        layout = struct.Struct(layout)
+        self._pack, self._unpack = layout.pack, layout.unpack_from
         self._take_static, self._take_stamp, self._take_values = (
             _getter([i for i, k in enumerate(kinds) if k == kind]) for kind in 'stv')
         self._expected = tuple(expected for _, _, expected in self._static)
-        mask = np.zeros(self.size, dtype=bool)
+        statics = iter(self._expected)
+        self._arguments = [next(statics) if kind == 's' else 0 for kind in kinds]
+        self._stamp_slot = kinds.index('t')
+        self._value_slots = [(slot, slot + count, part)
+                             for slot, (_, count, part) in zip(value_slots, ranges)]
+        # decode_many compares the static bytes of many messages a word at a time.
+        word = next(width for width in (8, 4, 2, 1) if self.size % width == 0)
+        mask = np.zeros(self.size, dtype=np.uint8)
         for begin, end, _ in self._static:
-            mask[begin:end] = True
-        self._static_index = np.flatnonzero(mask)
-        self._static_bytes = np.frombuffer(data, np.uint8)[self._static_index]
+            mask[begin:end] = 0xFF
+        self._word = f'<u{word}'
+        self._static_mask = mask.view(self._word)
+        self._static_words = (np.frombuffer(data, np.uint8) & mask).view(self._word)
 
     def encode(self, stamp_ns, values):
         """Return the serialized message stamped ``stamp_ns`` [ns] with ``values``.
@@ -141,11 +150,12 @@ class WireFormat:
         """
         if isinstance(values, np.ndarray):
             values = values.tolist()
-        buffer = self._buffer
-        _STAMP.pack_into(buffer, self._stamp_at, *divmod(stamp_ns, NS_PER_S))
-        for pack_into, at, part in self._packers:
-            pack_into(buffer, at, *values[part])
-        return bytes(buffer)
+        arguments = self._arguments.copy()
+        stamp = self._stamp_slot
+        arguments[stamp:stamp + 2] = divmod(stamp_ns, NS_PER_S)
+        for begin, end, part in self._value_slots:
+            arguments[begin:end] = values[part]
+        return self._pack(*arguments)
 
     def stamp(self, data):
         """Return the stamp [ns] of a serialized message in this layout."""
@@ -243,7 +253,7 @@ class WireFormat:
         nanosec = block[:, at + 4:at + 8].copy().view('<u4')[:, 0].astype(np.int64)
         found = np.concatenate([block[:, at:at + 8 * count].copy().view('<f8')
                                 for at, count in self._value_spans], axis=1)
-        fits = (np.all(block[:, self._static_index] == self._static_bytes, axis=1)
+        fits = (np.all(block.view(self._word) & self._static_mask == self._static_words, axis=1)
                 & np.isfinite(found).all(axis=1))
         rows = rows[fits]
         decoded[rows] = True
