@@ -64,8 +64,9 @@ class DelayCompensatedLaw:
                 f'design delay needs {design.l} past commands but only {self.capacity} are kept')
         self._design = design
         self._periods = design.l
-        self._state_gain = np.ascontiguousarray(design.gain[:, :self._n_state])
-        self._history_gain = np.ascontiguousarray(design.gain[:, self._n_state:])
+        # Negated once here (exactly), so that a command is two products and a sum.
+        self._minus_state_gain = -design.gain[:, :self._n_state]
+        self._minus_history_gain = -design.gain[:, self._n_state:]
 
     def command(self, z):
         """Compute and record the command for the state ``z``.
@@ -83,11 +84,11 @@ class DelayCompensatedLaw:
         z = np.asarray(z, dtype=float)
         if z.shape != (self._n_state,) or not all_finite(z.tolist()):
             raise ControlLawError(f'state: expected {self._n_state} finite values, got {z}')
-        u = -self._state_gain.dot(z)
+        u = self._minus_state_gain.dot(z)
         periods = self._periods
         if periods:
             end = self._next + self._capacity
-            u -= self._history_gain.dot(self._issued[end - periods:end].ravel())
+            u += self._minus_history_gain.dot(self._issued[end - periods:end].ravel())
         if not all_finite(u.tolist()):
             raise ControlLawError(f'command is not finite: {u}')
         if self._capacity:

@@ -9,8 +9,9 @@ diverging response), ``samples``, ``reason``, ``diverged_at``,
 ``saturated_samples``, ``dropped`` (the messages the plant and the recorder
 dropped, see :mod:`.faults`), ``error`` (why a failed run ended), ``complete``.
 It takes the loop topics serialized, keeps the bytes, and reads them (see
-:mod:`.wire`) when the episode end is in or a summary is requested: a message it
-cannot use is dropped and counted then.  An std_msgs/Empty on ``peaks_request``
+:mod:`.wire`) :data:`READ_EVERY` messages of a topic at a time, and when the
+episode end is in or a summary is requested: a message it cannot use is
+dropped and counted then.  An std_msgs/Empty on ``peaks_request``
 asks for the summary of what has been recorded so far.  With ``output_dir``
 set it writes ``summary.json``, ``histories.csv`` and the ROS 2 bag ``bag/``
 (MCAP, every message it received; see :mod:`.bag`) there.
@@ -45,6 +46,10 @@ from .timing import RealtimeLog
 
 FINISH_GRACE = 0.5
 """Real-time mode: longest wait [s, wall clock] for the last command after episode_end."""
+
+READ_EVERY = 256
+"""Messages of a channel kept serialized until they are read together: reading many at once is
+cheap per message, and the values take a sixth of the memory of the bytes."""
 
 
 class RecorderNode(Node):
@@ -84,8 +89,8 @@ class RecorderNode(Node):
         """Messages of each channel received and not read yet (serialized)."""
         self._read = dict.fromkeys(CHANNELS, 0)
         self._subs = [
-            self._subscribe(layout.msg_type, topic, self._receiver(self._received[channel]),
-                            topics.LOOP_QOS, raw=True)
+            self._subscribe(layout.msg_type, topic, self._receiver(channel), topics.LOOP_QOS,
+                            raw=True)
             for topic, channel, layout, _ in inputs]
         self._subs.append(self._subscribe(
             String, topics.EPISODE_END, self._on_end, topics.LATCHED_QOS))
@@ -114,26 +119,34 @@ class RecorderNode(Node):
         """Messages dropped so far, ``{topic: {reason: count}}`` (counted when read)."""
         return self._guard.dropped
 
-    def _receiver(self, received):
+    def _receiver(self, channel):
+        received = self._received[channel]
         keep = received.append
 
         def receive(data):
             keep(data)
+            if len(received) >= READ_EVERY:
+                self._read_channel(channel)
             if self._end is not None:
                 self._try_finish()
         return receive
 
+    def _read_channel(self, channel):
+        """Read the messages of a channel received and not read yet into the log."""
+        received = self._received[channel]
+        if not received:
+            return
+        topic, layout, reader = self._inputs[channel]
+        order = MONOTONIC if topic == topics.APPLIED_FORCE else STRICT
+        stamps, values = self._guard.read_many(topic, layout, reader, received, order)
+        self._read[channel] += len(received)
+        received.clear()
+        self._log.extend(channel, stamps, values)
+
     def _read_received(self):
-        """Read the messages received since the last call into the log."""
-        for channel, (topic, layout, reader) in self._inputs.items():
-            received = self._received[channel]
-            if not received:
-                continue
-            order = MONOTONIC if topic == topics.APPLIED_FORCE else STRICT
-            stamps, values = self._guard.read_many(topic, layout, reader, received, order)
-            self._read[channel] += len(received)
-            received.clear()
-            self._log.extend(channel, stamps, values)
+        """Read the messages received and not read yet into the log."""
+        for channel in CHANNELS:
+            self._read_channel(channel)
 
     def _all_received(self, samples):
         """Return True if every channel has received ``samples`` messages (read or not)."""
