@@ -112,6 +112,24 @@ def test_sample_integrator_equals_ode_solution(paper):
     np.testing.assert_allclose(z1, second.y[:, -1], rtol=1e-8, atol=1e-12)
 
 
+def test_advance_returns_the_output_at_the_start_of_the_sample(paper):
+    """The output is C Z + D u with the force that acts first; the state as step() has it."""
+    setup, a, b, e = paper
+    c, d = setup.building.absolute_acceleration_output()
+    integ = SampleIntegrator(a, b, e, setup.sample_period, c, d)
+    plain = SampleIntegrator(a, b, e, setup.sample_period)
+    z0 = np.array([1e-3, -2e-4, 5e-4, 0.01, -0.02, 0.005])
+    u1, u2 = np.array([1500.0]), np.array([-700.0])
+    period = integ.period_ns
+    for segments in ([(period, u1)], [(400_000, u1), (period - 400_000, u2)],
+                     [(0, u2), (period, u1)]):
+        z1, y = integ.advance(z0, 0.8, -0.3, segments)
+        np.testing.assert_allclose(y, c @ z0 + d @ u1, rtol=1e-13, atol=1e-12)
+        np.testing.assert_allclose(z1, plain.step(z0, 0.8, -0.3, segments), rtol=1e-13,
+                                   atol=1e-18)
+    assert plain.advance(z0, 0.8, -0.3, [(period, u1)])[1].shape == (0,)
+
+
 def test_sample_integrator_rejects_incomplete_segments(paper):
     setup, a, b, e = paper
     integ = SampleIntegrator(a, b, e, setup.sample_period)

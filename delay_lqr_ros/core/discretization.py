@@ -136,21 +136,29 @@ class SampleIntegrator:
         Input vector of the ground acceleration.
     sample_period : float
         T [s]; it is kept in whole nanoseconds, like the stamps.
+    c : array_like, shape (m, N), optional
+    d : array_like, shape (m, r), optional
+        Output y = C Z + D u that :meth:`advance` returns at the start of each
+        sample (e.g. the absolute floor accelerations); default none (m = 0).
     """
 
-    def __init__(self, a, b, e, sample_period):
+    def __init__(self, a, b, e, sample_period, c=None, d=None):
         self._a = np.asarray(a, dtype=float)
         self._b = np.asarray(b, dtype=float).reshape(self._a.shape[0], -1)
         self._e = np.asarray(e, dtype=float).reshape(-1)
+        n, r = self._b.shape
+        c = np.zeros((0, n)) if c is None else np.asarray(c, dtype=float).reshape(-1, n)
+        d = np.zeros((c.shape[0], r)) if d is None else np.asarray(d, dtype=float)
+        self._output = np.hstack([c, d.reshape(c.shape[0], r), np.zeros((c.shape[0], 2))])
         self.period_ns = seconds_to_ns(sample_period)
         if self.period_ns <= 0:
             raise DelayError(f'sample period must be > 0 s, got {sample_period!r}')
         self._blocks = {}
 
     def _block(self, duration_ns):
-        """Return [F G w_ground w_slope] of a segment, shape (N, N + r + 2): see segment()."""
-        block = self._blocks.get(duration_ns)
-        if block is None:
+        """Return [F G w_ground w_slope] of a segment (see segment()) and it over [C D 0 0]."""
+        blocks = self._blocks.get(duration_ns)
+        if blocks is None:
             n, r = self._b.shape
             # State [Z; u; ag; ag'] with u, ag' constant over the segment.
             augmented = np.zeros((n + r + 2, n + r + 2))
@@ -160,8 +168,8 @@ class SampleIntegrator:
             augmented[n + r, n + r + 1] = 1.0
             with blas_single_threaded():
                 block = np.ascontiguousarray(expm(augmented * (duration_ns / NS_PER_S))[:n])
-            self._blocks[duration_ns] = block
-        return block
+            blocks = self._blocks[duration_ns] = (block, np.vstack([block, self._output]))
+        return blocks
 
     def segment(self, duration_ns):
         """Return the transition of a segment of constant force.
@@ -182,12 +190,12 @@ class SampleIntegrator:
         w_slope : ndarray, shape (N,)
             Weight of its slope [m/s^3].
         """
-        block = self._block(duration_ns)
+        block, _ = self._block(duration_ns)
         n, r = self._b.shape
         return block[:, :n], block[:, n:n + r], block[:, n + r], block[:, n + r + 1]
 
-    def step(self, z, g0, g1, segments):
-        """Advance the state by one sampling period.
+    def advance(self, z, g0, g1, segments):
+        """Advance the state by one sampling period, and return the output at its start.
 
         Parameters
         ----------
@@ -201,25 +209,44 @@ class SampleIntegrator:
 
         Returns
         -------
-        ndarray, shape (N,)
+        z : ndarray, shape (N,)
             State at the end of the sample.
+        y : ndarray, shape (m,)
+            Output C Z + D u at the start of the sample, u the force of the
+            first segment that lasts.
         """
         n, r = self._b.shape
         slope = (g1 - g0) / (self.period_ns / NS_PER_S)
-        # One product per segment: [F G w_ground w_slope] @ [Z; u; ground at its start; slope].
+        # One product per segment: [F G w_ground w_slope] @ [Z; u; ground at its start; slope],
+        # the first one with [C D 0 0] below for the output.
         inputs = np.empty(n + r + 2)
         inputs[n + r + 1] = slope
-        start_ns = 0
+        start_ns, y = 0, None
         for duration_ns, force in segments:
             if duration_ns == 0:
                 continue
             inputs[:n] = z
             inputs[n:n + r] = force
             inputs[n + r] = g0 + slope * (start_ns / NS_PER_S)
-            z = self._block(duration_ns).dot(inputs)
+            block, with_output = self._block(duration_ns)
+            if y is None:
+                y = with_output.dot(inputs)
+                z = y[:n]
+            else:
+                z = block.dot(inputs)
             start_ns += duration_ns
         if start_ns != self.period_ns:
             raise DelayError(
                 f'segment durations must add up to the sample period ({self.period_ns} ns), '
                 f'got {[duration for duration, _ in segments]}')
-        return z
+        return z, y[n:]
+
+    def step(self, z, g0, g1, segments):
+        """Advance the state by one sampling period (:meth:`advance` without the output).
+
+        Returns
+        -------
+        ndarray, shape (N,)
+            State at the end of the sample.
+        """
+        return self.advance(z, g0, g1, segments)[0]

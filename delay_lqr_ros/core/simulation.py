@@ -139,7 +139,7 @@ def simulate(building, sample_period, ground, design=None, actual_delay=0.0, for
     n_samples = ground.size - 1
     a, b, e = building.state_space()
     ca, da = building.absolute_acceleration_output()
-    integrator = SampleIntegrator(a, b, e, sample_period)
+    integrator = SampleIntegrator(a, b, e, sample_period, ca, da)
     n, r = building.n, building.r
     lag, mbar_ns = force_schedule(actual_delay, sample_period)
     law = None if design is None else DelayCompensatedLaw(design, 2 * n, r)
@@ -166,8 +166,7 @@ def simulate(building, sample_period, ground, design=None, actual_delay=0.0, for
         else:
             segments = [(integrator.period_ns, first)]
         applied[k] = first
-        accel[k] = ca.dot(z) + da.dot(first)
-        z = integrator.step(z, ground[k], ground[k + 1], segments)
+        z, accel[k] = integrator.advance(z, ground[k], ground[k + 1], segments)
 
     end = n_samples if diverged_at is None else diverged_at
     rho = 0.0 if design is None else spectral_radius(building, sample_period, design,

@@ -140,14 +140,15 @@ class PlantNode(Node):
             return
         building = config.common.building
         a, b, e = building.state_space()
-        self._integrator = SampleIntegrator(a, b, e, config.common.sample_period)
+        self._ca, self._da = building.absolute_acceleration_output()
+        self._integrator = SampleIntegrator(
+            a, b, e, config.common.sample_period, self._ca, self._da)
         if config.mode == REALTIME:
             # Every segment a real-time sample can have, computed now rather than mid-tick.
             period = self._integrator.period_ns
             for duration in range(0, period + 1, RESOLUTION_NS):
                 self._integrator.segment(duration)
                 self._integrator.segment(period - duration)
-        self._ca, self._da = building.absolute_acceleration_output()
         n, r = building.n, building.r
         self._state_wire, self._accel_wire = state_format(n), floor_acceleration_format(n)
         self._ground_wire = ground_format()
@@ -283,7 +284,7 @@ class PlantNode(Node):
             self._advance()
 
     def _advance(self):
-        """Complete sample k: floor accelerations at kT+, then integrate to Z(k+1)."""
+        """Complete sample k: integrate to Z(k+1), publish the floor accelerations at kT+."""
         k, period = self._k, self._period_ns
         start = k * period
         end = start + period
@@ -298,10 +299,10 @@ class PlantNode(Node):
             start, force = stamp, following
         segments.append((end - start, force))
         self._acting = force
-        segments = self._clip(segments)
-        self._accel_pub.publish(self._accel_wire.encode(
-            k * period, self._ca.dot(self._z) + self._da.dot(segments[0][1])))
-        if self._step(segments):
+        self._z, accel = self._integrator.advance(
+            self._z, self._ground[k], self._ground[k + 1], self._clip(segments))
+        self._accel_pub.publish(self._accel_wire.encode(k * period, accel))
+        if self._next_sample():
             self._publish_sample()
 
     def _clip(self, segments):
@@ -314,12 +315,9 @@ class PlantNode(Node):
             self._saturated += 1
         return clipped
 
-    def _step(self, clipped):
-        """Integrate sample k to Z(k+1); return False if the episode ended there."""
-        k = self._k
-        self._z = self._integrator.step(
-            self._z, self._ground[k], self._ground[k + 1], clipped)
-        self._k = k + 1
+    def _next_sample(self):
+        """Go on to sample k + 1 (Z(k+1) is in); return False if the episode ended there."""
+        self._k += 1
         if self._k == self._samples:
             self._end('completed')
         elif is_diverged(self._z):
@@ -363,9 +361,12 @@ class PlantNode(Node):
         while self._running and self._timeline.sample_start(self._k + 1) <= now:
             self._missed += completed > 0
             completed += 1
-            segments = self._timeline.segments(self._k)
-            self._report_watchdog(self._k)
-            if self._step(self._clip(segments)):
+            k = self._k
+            segments = self._timeline.segments(k)
+            self._report_watchdog(k)
+            self._z = self._integrator.step(
+                self._z, self._ground[k], self._ground[k + 1], self._clip(segments))
+            if self._next_sample():
                 self._publish_realtime_sample(now)
 
     def _arrive(self, stamp, force):
