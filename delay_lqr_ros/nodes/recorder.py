@@ -47,7 +47,7 @@ from .timing import RealtimeLog
 FINISH_GRACE = 0.5
 """Real-time mode: longest wait [s, wall clock] for the last command after episode_end."""
 
-READ_EVERY = 256
+READ_EVERY = 1024
 """Messages of a channel kept serialized until they are read together: reading many at once is
 cheap per message, and the values take a sixth of the memory of the bytes."""
 
