@@ -149,6 +149,27 @@ def test_delay_node_never_reorders_forces_and_drops_what_it_cannot_use(ros_conte
                                                   'duplicate': 1}}
 
 
+def test_delay_node_forwards_a_command_of_another_layout_in_the_loops_layout(ros_context, bench):
+    executor, namespace, add = bench
+    add(DelayNode(context=ros_context, namespace=namespace, parameter_overrides=[
+        Parameter('delay', value=2 * T_NS / 1e9)]))
+    peer = add(Node('peer', context=ros_context, namespace=namespace))
+    forwarded = []
+    peer.create_subscription(JointState, 'applied_force', forwarded.append, 100)
+    commands = peer.create_publisher(JointState, 'actuator_command', 100)
+    assert spin_until(executor, lambda: commands.get_subscription_count() == 1
+                      and peer.count_publishers('applied_force') == 1)
+    ours = force_message(0, np.array([7.0]))
+    theirs = force_message(T_NS, np.array([-8.0]))
+    theirs.header.frame_id = 'actuator_frame'
+    commands.publish(ours)
+    commands.publish(theirs)
+    assert spin_until(executor, lambda: len(forwarded) == 2, settle=0.1)
+    for msg, k, value in zip(forwarded, (2, 3), (7.0, -8.0)):
+        assert (stamp_of(msg), list(msg.effort)) == (k * T_NS, [value])
+        assert (msg.header.frame_id, list(msg.name)) == ('', ['actuator_1'])
+
+
 class Rogue(Node):
     """Publishes one malformed message on state and applied_force and a repeated command."""
 

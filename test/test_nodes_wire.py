@@ -162,7 +162,7 @@ def test_reading_at_once_keeps_and_drops_what_reading_one_by_one_does(batches, o
         assert at_once.dropped == one_by_one.dropped
 
 
-def test_decode_many_agrees_with_decode():
+def test_decode_many_and_checked_stamp_agree_with_decode():
     layout = wire.force_format(2)
     batch = [layout.encode(k, [k, -k]) for k in range(5)]
     batch += [serialize_message(messages.force_message(9, np.array([1.0, np.nan]))), b'\0' * 8,
@@ -172,6 +172,7 @@ def test_decode_many_agrees_with_decode():
     for data, stamp, row, ok in zip(batch, stamps, values, decoded):
         single = layout.decode(data)
         assert ok == (single is not None)
+        assert layout.checked_stamp(data) == (single[0] if ok else None)
         if ok:
             assert stamp == single[0]
             np.testing.assert_array_equal(row, single[1])

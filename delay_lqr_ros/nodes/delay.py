@@ -2,8 +2,9 @@
 
 Each command on ``actuator_command`` (stamped with its sample time kT) is
 forwarded on ``applied_force`` stamped kT + lambda, the instant it reaches the
-structure, fractional periods included (its forces in a message of the loop's
-own layout, names ``actuator_1..r``).  Forces are never reordered: the out
+structure, fractional periods included: the command's own bytes, re-stamped,
+when it comes in the loop's layout (see :mod:`.wire`), else its forces in a
+message of that layout (names ``actuator_1..r``).  Forces are never reordered: the out
 stamp is max(kT + lambda, previous out stamp), so a shorter delay set mid-run
 cannot make a force overtake an earlier one.
 
@@ -60,8 +61,17 @@ class DelayNode(Node):
                 autostart=False)
         r = self._config.common.building.r
         wire = force_format(r)
-        self._encode = wire.encode
-        self._read = wire.reader(lambda msg: read_force(msg, r, topics.ACTUATOR_COMMAND))
+        self._restamp = wire.restamp
+        read = wire.reader(lambda msg: read_force(msg, r, topics.ACTUATOR_COMMAND))
+
+        def read_forwarded(data):
+            """Return (stamp, the command's bytes in the loop's layout) of a command."""
+            stamp = wire.checked_stamp(data)
+            if stamp is not None:
+                return stamp, data
+            stamp, force = read(data)
+            return stamp, wire.encode(stamp, force)
+        self._read = read_forwarded
         self._command_sub = self.create_subscription(
             JointState, topics.ACTUATOR_COMMAND, self._on_command, topics.LOOP_QOS, raw=True)
 
@@ -84,20 +94,20 @@ class DelayNode(Node):
         command = self._guard.read(topics.ACTUATOR_COMMAND, self._read, data)
         if command is None:
             return
-        stamp, force = command
+        stamp, forwarded = command
         if self._queue is not None:
-            self._hold(stamp, force)
+            self._hold(stamp, forwarded)
             return
         out_ns = stamp + self._config.delay_ns
         if self._last_ns is not None and out_ns < self._last_ns:
             out_ns = self._last_ns
         self._last_ns = out_ns
-        self._applied_pub.publish(self._encode(out_ns, force))
+        self._applied_pub.publish(self._restamp(forwarded, out_ns))
 
-    def _hold(self, stamp, force):
+    def _hold(self, stamp, forwarded):
         """Queue a real-time command for release at its stamp + lambda."""
         idle = not len(self._queue)
-        if not self._queue.push(stamp + self._config.delay_ns, force):
+        if not self._queue.push(stamp + self._config.delay_ns, forwarded):
             self._guard.drop(
                 topics.ACTUATOR_COMMAND, 'queue_full',
                 f'{topics.ACTUATOR_COMMAND}: {self._queue.capacity} commands already wait for '
@@ -112,10 +122,10 @@ class DelayNode(Node):
     def _release(self):
         """Publish every command whose release time has come, stamped with the release instant."""
         now = self._wall.now().nanoseconds
-        for force in self._queue.due(now):
+        for forwarded in self._queue.due(now):
             out_ns = now if self._last_ns is None else max(now, self._last_ns)
             self._last_ns = out_ns
-            self._applied_pub.publish(self._encode(out_ns, force))
+            self._applied_pub.publish(self._restamp(forwarded, out_ns))
         self._arm(now)
 
     def _arm(self, now):

@@ -168,6 +168,32 @@ class WireFormat:
         _STAMP.pack_into(buffer, self._stamp_at, *divmod(stamp_ns, NS_PER_S))
         return bytes(buffer)
 
+    def _fields(self, data):
+        """Return (stamp [ns], values as a tuple) of a message in this layout with finite values.
+
+        None for another layout or a value that is not finite.
+        """
+        if len(data) < self.size:
+            return None
+        parts = self._unpack(data)
+        if self._take_static(parts) != self._expected:
+            return None
+        values = self._take_values(parts)
+        # A NaN or an infinity makes the sum non-finite (an overflow only sends a message to
+        # the slower reader, which accepts it).
+        if not isfinite(sum(values)):
+            return None
+        sec, nanosec = self._take_stamp(parts)
+        return sec * NS_PER_S + nanosec, values
+
+    def checked_stamp(self, data):
+        """Return the stamp [ns] of a message decode() accepts, without its values; else None.
+
+        A node that forwards the message as it is (re-stamped) needs only this.
+        """
+        fields = self._fields(data)
+        return None if fields is None else fields[0]
+
     def decode(self, data):
         """Return ``(stamp [ns], values)`` of a message in this layout with finite values.
 
@@ -183,18 +209,8 @@ class WireFormat:
             None if the message has another layout or a value that is not
             finite (:meth:`reader` then says what is wrong).
         """
-        if len(data) < self.size:
-            return None
-        parts = self._unpack(data)
-        if self._take_static(parts) != self._expected:
-            return None
-        sec, nanosec = self._take_stamp(parts)
-        values = self._take_values(parts)
-        # A NaN or an infinity makes the sum non-finite (an overflow only sends a message to
-        # the slower reader, which accepts it).
-        if not isfinite(sum(values)):
-            return None
-        return sec * NS_PER_S + nanosec, np.array(values)
+        fields = self._fields(data)
+        return None if fields is None else (fields[0], np.array(fields[1]))
 
     def reader(self, read):
         """Return a reader of serialized messages for :class:`.faults.InputGuard`.
