@@ -19,7 +19,6 @@ hands it to rclpy's ``deserialize_message`` and to the reader of
 """
 
 from math import isfinite
-from operator import itemgetter
 import struct
 
 import numpy as np
@@ -66,6 +65,12 @@ class WireFormat:
         serialized: sequence fields (``'position'``) or scalars
         (``'linear_acceleration.x'``).
 
+    Attributes
+    ----------
+    encode : callable
+        ``encode(stamp_ns, values) -> bytes``: the serialized message stamped
+        ``stamp_ns`` [ns] with ``values`` (array_like of ``width`` floats).
+
     Raises
     ------
     ValueError
@@ -108,25 +113,22 @@ class WireFormat:
         # the values, packing it (the padding as zeros) encodes a message.
         spans = sorted(
             [(begin, end, f'{end - begin}s', 's') for begin, end, _ in self._static]
-            + [(self._stamp_at, self._stamp_at + _STAMP.size, 'iI', 'tt')]
-            + [(at, at + 8 * count, f'{count}d', 'v' * count) for at, count, _ in ranges])
-        layout, position, kinds, value_slots = '<', 0, '', []
+            + [(self._stamp_at, self._stamp_at + _STAMP.size, 'iI', 't')]
+            + [(at, at + 8 * count, f'{count}d', 'v') for at, count, _ in ranges])
+        layout, position, names, statics, value = '<', 0, [], {}, 0
         for begin, end, code, kind in spans:
             layout += f'{begin - position}x{code}'
-            if kind[0] == 'v':
-                value_slots.append(len(kinds))
-            kinds += kind
             position = end
-        layout = struct.Struct(layout)
-        self._pack, self._unpack = layout.pack, layout.unpack_from
-        self._take_static, self._take_stamp, self._take_values = (
-            _getter([i for i, k in enumerate(kinds) if k == kind]) for kind in 'stv')
-        self._expected = tuple(expected for _, _, expected in self._static)
-        statics = iter(self._expected)
-        self._arguments = [next(statics) if kind == 's' else 0 for kind in kinds]
-        self._stamp_slot = kinds.index('t')
-        self._value_slots = [(slot, slot + count, part)
-                             for slot, (_, count, part) in zip(value_slots, ranges)]
+            if kind == 's':
+                names.append(f'static_{len(statics)}')
+                statics[names[-1]] = data[begin:end]
+            elif kind == 't':
+                names += ['sec', 'nanosec']
+            else:
+                count = (end - begin) // 8
+                names += [f'v{i}' for i in range(value, value + count)]
+                value += count
+        self._compile(struct.Struct(layout), names, statics)
         # decode_many compares the static bytes of many messages a word at a time.
         word = next(width for width in (8, 4, 2, 1) if self.size % width == 0)
         mask = np.zeros(self.size, dtype=np.uint8)
@@ -135,27 +137,6 @@ class WireFormat:
         self._word = f'<u{word}'
         self._static_mask = mask.view(self._word)
         self._static_words = (np.frombuffer(data, np.uint8) & mask).view(self._word)
-
-    def encode(self, stamp_ns, values):
-        """Return the serialized message stamped ``stamp_ns`` [ns] with ``values``.
-
-        Parameters
-        ----------
-        stamp_ns : int
-        values : array_like, shape (width,)
-
-        Returns
-        -------
-        bytes
-        """
-        if isinstance(values, np.ndarray):
-            values = values.tolist()
-        arguments = self._arguments.copy()
-        stamp = self._stamp_slot
-        arguments[stamp:stamp + 2] = divmod(stamp_ns, NS_PER_S)
-        for begin, end, part in self._value_slots:
-            arguments[begin:end] = values[part]
-        return self._pack(*arguments)
 
     def stamp(self, data):
         """Return the stamp [ns] of a serialized message in this layout."""
@@ -168,23 +149,45 @@ class WireFormat:
         _STAMP.pack_into(buffer, self._stamp_at, *divmod(stamp_ns, NS_PER_S))
         return bytes(buffer)
 
-    def _fields(self, data):
-        """Return (stamp [ns], values as a tuple) of a message in this layout with finite values.
+    def _compile(self, layout, names, statics):
+        """Make :meth:`encode` and ``_fields`` for this layout.
 
-        None for another layout or a value that is not finite.
+        They are generated (as :mod:`dataclasses` generates ``__init__``): with the
+        static spans, the stamp and each value a name of their own, one ``pack`` or
+        ``unpack_from`` of the whole layout does the work, about twice as fast as
+        building the arguments at run time.
         """
-        if len(data) < self.size:
-            return None
-        parts = self._unpack(data)
-        if self._take_static(parts) != self._expected:
-            return None
-        values = self._take_values(parts)
-        # A NaN or an infinity makes the sum non-finite (an overflow only sends a message to
-        # the slower reader, which accepts it).
-        if not isfinite(sum(values)):
-            return None
-        sec, nanosec = self._take_stamp(parts)
-        return sec * NS_PER_S + nanosec, values
+        fields = ', '.join(names)
+        values = ', '.join(f'v{i}' for i in range(self.width)) + ','
+        expected = ' or '.join(f'{name} != expected_{name}' for name in statics)
+        source = f"""
+def encode(stamp_ns, values):
+    \"""Return the serialized message stamped stamp_ns [ns] with values (width floats).\"""
+    if isinstance(values, ndarray):
+        values = values.tolist()
+    {values} = values
+    sec, nanosec = divmod(stamp_ns, {NS_PER_S})
+    return pack({fields})
+
+def fields(data):
+    \"""Return (stamp [ns], values) of a message in this layout with finite values, else None.\"""
+    if len(data) < {self.size}:
+        return None
+    {fields}, = unpack_from(data)
+    if {expected}:
+        return None
+    # A NaN or an infinity makes the sum non-finite (an overflow only sends a message to
+    # the slower reader, which accepts it).
+    if not isfinite({' + '.join(f'v{i}' for i in range(self.width))}):
+        return None
+    return sec * {NS_PER_S} + nanosec, ({values})
+"""
+        namespace = {'pack': layout.pack, 'unpack_from': layout.unpack_from,
+                     'ndarray': np.ndarray, 'isfinite': isfinite,
+                     **statics, **{f'expected_{name}': value for name, value in statics.items()}}
+        exec(source, namespace)  # the source is made here, from the layout only
+        self.encode = namespace['encode']
+        self._fields = namespace['fields']
 
     def checked_stamp(self, data):
         """Return the stamp [ns] of a message decode() accepts, without its values; else None.
@@ -227,13 +230,13 @@ class WireFormat:
             ``reader(data) -> (stamp [ns], values)``: :meth:`decode`, or
             ``read`` of the deserialized message for another layout.
         """
-        decode, msg_type = self.decode, self.msg_type
+        fields, msg_type = self._fields, self.msg_type
 
         def read_serialized(data):
-            sample = decode(data)
+            sample = fields(data)
             if sample is None:
                 return read(deserialize_message(data, msg_type))
-            return sample
+            return sample[0], np.array(sample[1])
         return read_serialized
 
     def decode_many(self, messages):
@@ -276,12 +279,6 @@ class WireFormat:
         stamps[rows] = (sec * NS_PER_S + nanosec)[fits]
         values[rows] = found[fits]
         return stamps, values, decoded
-
-
-def _getter(indices):
-    """Return a function taking the items at ``indices`` of a tuple, always as a tuple."""
-    get = itemgetter(*indices)
-    return get if len(indices) > 1 else lambda items: (get(items),)
 
 
 def _find(data, pattern, what):
