@@ -228,7 +228,7 @@ class SampleIntegrator:
             inputs[:n] = z
             inputs[n:n + r] = force
             inputs[n + r] = g0 + slope * (start_ns / NS_PER_S)
-            block, with_output = self._block(duration_ns)
+            block, with_output = self._blocks.get(duration_ns) or self._block(duration_ns)
             if y is None:
                 y = with_output.dot(inputs)
                 z = y[:n]

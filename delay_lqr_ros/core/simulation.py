@@ -29,7 +29,7 @@ def is_diverged(z, limit=DIVERGENCE_DRIFT):
     n = z.shape[-1] // 2
     if z.ndim == 1:  # the nodes' per-sample check: Python floats are the cheap ones
         values = z.tolist()
-        return not (all_finite(values) and max(map(abs, values[:n]), default=0.0) <= limit)
+        return n > 0 and not (all_finite(values) and max(map(abs, values[:n])) <= limit)
     return ~np.isfinite(z).all(axis=-1) | (np.abs(z[..., :n]).max(axis=-1) > limit)
 
 
