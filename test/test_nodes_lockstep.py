@@ -26,6 +26,7 @@ from delay_lqr_ros.core.lqr import design_gain  # noqa: E402
 from delay_lqr_ros.core.simulation import simulate  # noqa: E402
 from delay_lqr_ros.core.stability import spectral_radius  # noqa: E402
 from delay_lqr_ros.harness import Episode, run_episode  # noqa: E402
+from delay_lqr_ros.nodes import recorder as recorder_module  # noqa: E402
 from delay_lqr_ros.nodes.recording import HISTORIES_FILE, SUMMARY_FILE  # noqa: E402
 
 RTOL = 1e-9
@@ -113,6 +114,21 @@ def test_sim_time_and_dare_gain_give_the_same_run(setup):
     setup = setup.with_changes(duration=0.6, design_delay=0.05, delay=0.05)
     result = run_episode(setup, method='dare', use_sim_time=True)
     assert_same_run(result, reference(setup, method='dare'))
+
+
+def test_recorder_reads_as_it_goes_and_holds_at_most_read_every_messages(setup, monkeypatch):
+    held = []
+    read_channel = recorder_module.RecorderNode._read_channel
+
+    def spy(node, channel):
+        held.append(len(node._received[channel]))
+        read_channel(node, channel)
+    monkeypatch.setattr(recorder_module, 'READ_EVERY', 64)
+    monkeypatch.setattr(recorder_module.RecorderNode, '_read_channel', spy)
+    setup = setup.with_changes(duration=0.6, design_delay=0.05, delay=0.05)
+    assert_same_run(run_episode(setup), reference(setup))
+    # 300 messages on each of the 5 topics: 4 full reads each while they come, the rest at the end.
+    assert max(held) == 64 and held.count(64) >= 5 * 4
 
 
 def test_force_limit_saturates_the_force_that_reaches_the_structure(setup):

@@ -11,7 +11,8 @@ by serializing the template with marker values there, so the serializer, not
 this module, decides the layout.  Only the alignment padding is computed here
 (CDR aligns each primitive to its size): the serializer leaves those bytes
 uninitialised, so they differ between publishers and are not compared.
-Encoding writes the stamp and values into a copy of the template's bytes.  A
+Encoding packs the template's other bytes, the stamp and the values with one
+struct of the whole layout (the padding as zeros); decoding unpacks it.  A
 message whose other bytes differ from the template's (other joint names, a
 frame_id, another byte order) is not an error: :meth:`WireFormat.reader`
 hands it to rclpy's ``deserialize_message`` and to the reader of
