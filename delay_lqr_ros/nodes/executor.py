@@ -1,14 +1,15 @@
 """The one place that chooses the executor the nodes spin in.
 
-Measured here (2 cores; Kilted 9.1.2 and Jazzy 7.1.6 wheels), the four nodes in
-one process running the paper's 8 s episode (4000 lockstep samples):
+Measured here (2 cores, Kilted 9.1.2 wheels, ``bench/bench_lockstep.py``), the
+four nodes in one process running the paper's 8 s episode (4000 lockstep
+samples), best of 8, wall clock (sim time in parentheses):
 
 ================================  =========================  ==================
 executor                          wall time per episode      samples/s
 ================================  =========================  ==================
-``EventsExecutor``                1.4 s (1.7 s sim time)     2,800 (2,300)
-``SingleThreadedExecutor``        6.1-6.6 s                  600-650
-``MultiThreadedExecutor``         12-50 s, or stalls         80-300
+``EventsExecutor``                0.27 s (0.35 s)            14,700 (11,300)
+``SingleThreadedExecutor``        3.8 s (4.7 s)              1,050 (860)
+``MultiThreadedExecutor``         stalls or times out        5-35
 ================================  =========================  ==================
 
 The EventsExecutor deadlocks when another thread publishes while it spins, so
