@@ -108,12 +108,11 @@ class WireFormat:
         self._value_spans = [(at, count) for at, count, _ in ranges]
         marked_spans = [(self._stamp_at, self._stamp_at + _STAMP.size)] + [
             (at, at + 8 * count) for at, count, _ in ranges]
-        self._static = [(begin, end, bytes(data[begin:end]))
-                        for begin, end in _subtract(significant, marked_spans)]
+        static = _subtract(significant, marked_spans)
         # One struct for the whole layout: unpacking it gives the static spans, the stamp and
         # the values, packing it (the padding as zeros) encodes a message.
         spans = sorted(
-            [(begin, end, f'{end - begin}s', 's') for begin, end, _ in self._static]
+            [(begin, end, f'{end - begin}s', 's') for begin, end in static]
             + [(self._stamp_at, self._stamp_at + _STAMP.size, 'iI', 't')]
             + [(at, at + 8 * count, f'{count}d', 'v') for at, count, _ in ranges])
         layout, position, names, statics, value = '<', 0, [], {}, 0
@@ -133,7 +132,7 @@ class WireFormat:
         # decode_many compares the static bytes of many messages a word at a time.
         word = next(width for width in (8, 4, 2, 1) if self.size % width == 0)
         mask = np.zeros(self.size, dtype=np.uint8)
-        for begin, end, _ in self._static:
+        for begin, end in static:
             mask[begin:end] = 0xFF
         self._word = f'<u{word}'
         self._static_mask = mask.view(self._word)
