@@ -123,11 +123,15 @@ def test_advance_returns_the_output_at_the_start_of_the_sample(paper):
     period = integ.period_ns
     for segments in ([(period, u1)], [(400_000, u1), (period - 400_000, u2)],
                      [(0, u2), (period, u1)]):
-        z1, y = integ.advance(z0, 0.8, -0.3, segments)
+        out = integ.advance(z0, 0.8, -0.3, segments)
+        z1, y = out[:6], out[6:]
         np.testing.assert_allclose(y, c @ z0 + d @ u1, rtol=1e-13, atol=1e-12)
         np.testing.assert_allclose(z1, plain.step(z0, 0.8, -0.3, segments), rtol=1e-13,
                                    atol=1e-18)
-    assert plain.advance(z0, 0.8, -0.3, [(period, u1)])[1].shape == (0,)
+        # The plant passes Python floats, the core simulation arrays: the very same numbers.
+        floats = [(duration, tuple(force.tolist())) for duration, force in segments]
+        np.testing.assert_array_equal(integ.advance(z0.tolist(), 0.8, -0.3, floats), out)
+    assert plain.advance(z0, 0.8, -0.3, [(period, u1)]).shape == (6,)
 
 
 def test_sample_integrator_rejects_incomplete_segments(paper):

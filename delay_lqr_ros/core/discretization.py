@@ -195,51 +195,46 @@ class SampleIntegrator:
         return block[:, :n], block[:, n:n + r], block[:, n + r], block[:, n + r + 1]
 
     def advance(self, z, g0, g1, segments):
-        """Advance the state by one sampling period, and return the output at its start.
+        """Advance the state by one sampling period, and return it with the output at its start.
 
         Parameters
         ----------
-        z : ndarray, shape (N,)
-            State at the start of the sample.
+        z : array_like, shape (N,)
+            State at the start of the sample (a list of floats is the cheapest).
         g0, g1 : float
             Ground acceleration [m/s^2] at the start and at the end of the sample.
-        segments : sequence of (int, ndarray of shape (r,))
+        segments : sequence of (int, array_like of shape (r,))
             (duration in ns, force [N]) in time order; the durations add up to
             the sampling period.
 
         Returns
         -------
-        z : ndarray, shape (N,)
-            State at the end of the sample.
-        y : ndarray, shape (m,)
-            Output C Z + D u at the start of the sample, u the force of the
-            first segment that lasts.
+        ndarray, shape (N + m,)
+            The state at the end of the sample, then the output C Z + D u at
+            its start, u the force of the first segment that lasts.  One
+            vector, so that a caller needs one conversion (e.g. ``tolist()``).
         """
-        n, r = self._b.shape
+        n = self._a.shape[0]
         slope = (g1 - g0) / (self.period_ns / NS_PER_S)
         # One product per segment: [F G w_ground w_slope] @ [Z; u; ground at its start; slope],
-        # the first one with [C D 0 0] below for the output.
-        inputs = np.empty(n + r + 2)
-        inputs[n + r + 1] = slope
-        start_ns, y = 0, None
+        # the first one with [C D 0 0] below for the output.  The input vector is built as a
+        # list: one conversion costs less than writing its parts into an array.
+        start_ns, out = 0, None
         for duration_ns, force in segments:
             if duration_ns == 0:
                 continue
-            inputs[:n] = z
-            inputs[n:n + r] = force
-            inputs[n + r] = g0 + slope * (start_ns / NS_PER_S)
             block, with_output = self._blocks.get(duration_ns) or self._block(duration_ns)
-            if y is None:
-                y = with_output.dot(inputs)
-                z = y[:n]
+            if out is None:
+                out = with_output.dot([*z, *force, g0 + slope * (start_ns / NS_PER_S), slope])
             else:
-                z = block.dot(inputs)
+                out[:n] = block.dot(
+                    [*out[:n].tolist(), *force, g0 + slope * (start_ns / NS_PER_S), slope])
             start_ns += duration_ns
         if start_ns != self.period_ns:
             raise DelayError(
                 f'segment durations must add up to the sample period ({self.period_ns} ns), '
                 f'got {[duration for duration, _ in segments]}')
-        return z, y[n:]
+        return out
 
     def step(self, z, g0, g1, segments):
         """Advance the state by one sampling period (:meth:`advance` without the output).
@@ -249,4 +244,4 @@ class SampleIntegrator:
         ndarray, shape (N,)
             State at the end of the sample.
         """
-        return self.advance(z, g0, g1, segments)[0]
+        return self.advance(z, g0, g1, segments)[:self._a.shape[0]]

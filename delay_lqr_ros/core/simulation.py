@@ -22,15 +22,18 @@ real building has failed long before)."""
 def is_diverged(z, limit=DIVERGENCE_DRIFT):
     """Return True if a state is non-finite or a drift exceeds ``limit`` [m].
 
-    ``z`` is one state, shape (2n,), or a batch of states, shape (C, 2n); a
+    ``z`` is one state, shape (2n,) (a list of floats is the cheapest: the
+    nodes check one every sample), or a batch of states, shape (C, 2n); a
     batch gives a bool array of shape (C,).
     """
-    z = np.asarray(z)
-    n = z.shape[-1] // 2
-    if z.ndim == 1:  # the nodes' per-sample check: Python floats are the cheap ones
-        values = z.tolist()
-        return n > 0 and not (all_finite(values) and max(map(abs, values[:n])) <= limit)
-    return ~np.isfinite(z).all(axis=-1) | (np.abs(z[..., :n]).max(axis=-1) > limit)
+    if not isinstance(z, list):
+        z = np.asarray(z)
+        if z.ndim > 1:
+            n = z.shape[-1] // 2
+            return ~np.isfinite(z).all(axis=-1) | (np.abs(z[..., :n]).max(axis=-1) > limit)
+        z = z.tolist()
+    n = len(z) // 2
+    return n > 0 and not (all_finite(z) and max(map(abs, z[:n])) <= limit)
 
 
 def force_schedule(actual_delay, sample_period):
@@ -166,7 +169,8 @@ def simulate(building, sample_period, ground, design=None, actual_delay=0.0, for
         else:
             segments = [(integrator.period_ns, first)]
         applied[k] = first
-        z, accel[k] = integrator.advance(z, ground[k], ground[k + 1], segments)
+        out = integrator.advance(z, ground[k], ground[k + 1], segments)
+        z, accel[k] = out[:2 * n], out[2 * n:]
 
     end = n_samples if diverged_at is None else diverged_at
     rho = 0.0 if design is None else spectral_radius(building, sample_period, design,

@@ -158,8 +158,8 @@ class PlantNode(Node):
         self._ground = config.ground.tolist()  # Python floats: cheaper per sample
         self._samples = len(config.ground) - 1
         self._k = 0
-        self._z = np.zeros(2 * building.n)
-        self._acting = np.zeros(building.r)
+        self._z = [0.0] * (2 * building.n)  # Python floats: encoded and checked every sample
+        self._acting = (0.0,) * building.r
         self._pending = deque()
         self._received = 0
         self._saturated = 0
@@ -299,9 +299,11 @@ class PlantNode(Node):
             start, force = stamp, following
         segments.append((end - start, force))
         self._acting = force
-        self._z, accel = self._integrator.advance(
-            self._z, self._ground[k], self._ground[k + 1], self._clip(segments))
-        self._accel_pub.publish(self._accel_wire.encode(k * period, accel))
+        values = self._integrator.advance(
+            self._z, self._ground[k], self._ground[k + 1], self._clip(segments)).tolist()
+        n_state = len(self._z)
+        self._z = values[:n_state]
+        self._accel_pub.publish(self._accel_wire.encode(k * period, values[n_state:]))
         if self._next_sample():
             self._publish_sample()
 
@@ -365,7 +367,7 @@ class PlantNode(Node):
             segments = self._timeline.segments(k)
             self._report_watchdog(k)
             self._z = self._integrator.step(
-                self._z, self._ground[k], self._ground[k + 1], self._clip(segments))
+                self._z, self._ground[k], self._ground[k + 1], self._clip(segments)).tolist()
             if self._next_sample():
                 self._publish_realtime_sample(now)
 

@@ -227,16 +227,20 @@ def fields(data):
         Returns
         -------
         callable
-            ``reader(data) -> (stamp [ns], values)``: :meth:`decode`, or
-            ``read`` of the deserialized message for another layout.
+            ``reader(data) -> (stamp [ns], values)``, the values a tuple of
+            floats: those of a message in this layout, else those ``read``
+            gives of the deserialized message.  Tuples, not arrays: a node
+            that takes one per sample would pay more for the array than for
+            the rest of the reading.
         """
         fields, msg_type = self._fields, self.msg_type
 
         def read_serialized(data):
             sample = fields(data)
             if sample is None:
-                return read(deserialize_message(data, msg_type))
-            return sample[0], np.array(sample[1])
+                stamp, values = read(deserialize_message(data, msg_type))
+                return stamp, tuple(values.tolist())
+            return sample
         return read_serialized
 
     def decode_many(self, messages):
