@@ -25,7 +25,8 @@ def test_retune_keeps_the_issued_history():
 
 
 def test_law_matches_the_sum_over_its_issued_commands_past_the_buffer_length():
-    # Retuning between l = 3, 5 and 1 while the ring of 5 commands wraps many times.
+    # Retuning between l = 3, 5 and 1 while the buffer of 5 commands moves to its front many
+    # times; the state comes as an array or as a tuple of floats (what the node passes).
     rng = np.random.default_rng(7)
     law = DelayCompensatedLaw(Design(0.0, 0, 0.0, rng.normal(size=(2, 4))), 4, 2, capacity=5)
     issued = []
@@ -38,7 +39,7 @@ def test_law_matches_the_sum_over_its_issued_commands_past_the_buffer_length():
         expected = -gain[:, :4] @ z - sum(
             (gain[:, 4 + 2 * i:6 + 2 * i] @ issued[k - lag + i]
              for i in range(lag) if k - lag + i >= 0), np.zeros(2))
-        issued.append(law.command(z))
+        issued.append(law.command(z if k % 2 else tuple(z.tolist())))
         np.testing.assert_allclose(issued[-1], expected, rtol=1e-12, atol=1e-12)
 
 
@@ -46,6 +47,12 @@ def test_law_errors():
     law = DelayCompensatedLaw(Design(0.0, 0, 0.0, np.array([[1.0, 0.0]])), 2, 1, capacity=1)
     with pytest.raises(ControlLawError, match='state: expected 2 finite values'):
         law.command(np.array([np.nan, 0.0]))
+    with pytest.raises(ControlLawError, match='state: expected 2 finite values'):
+        law.command((0.0, float('inf')))
+    with pytest.raises(ControlLawError, match='state: expected 2 values'):
+        law.command([[1.0], [0.0]])
+    with pytest.raises(ControlLawError, match='state: expected 2 values'):
+        law.command((1.0, 0.0, 0.0))
     with pytest.raises(ControlLawError, match='needs 2 past commands but only 1 are kept'):
         law.retune(Design(0.004, 2, 0.0, np.zeros((1, 4))))
     with pytest.raises(ControlLawError, match=r'gain: expected shape \(1, 3\)'):

@@ -32,10 +32,12 @@ class DelayCompensatedLaw:
         self._n_state = n_state
         self._r = r
         self._capacity = max(capacity, design.l)
-        # A ring of the issued commands, each written twice (at i and i + capacity), so
-        # that the last l commands are always one contiguous slice, oldest first.
+        # The issued commands, oldest first, the last `capacity` of them in
+        # _issued[_end - capacity:_end]: the last l are one contiguous slice.  When the end
+        # reaches the buffer's, the last `capacity` move to the front (once every
+        # `capacity` commands, a command written once).
         self._issued = np.zeros((2 * self._capacity, r))
-        self._next = 0
+        self._end = self._capacity
         self.retune(design)
 
     @property
@@ -73,25 +75,33 @@ class DelayCompensatedLaw:
 
         Parameters
         ----------
-        z : ndarray, shape (n_state,)
-            Drifts [m] and drift velocities [m/s].
+        z : array_like, shape (n_state,)
+            Drifts [m] and drift velocities [m/s]; a tuple of floats (what the
+            nodes' wire readers give) is used as it is, the cheapest.
 
         Returns
         -------
         ndarray, shape (r,)
             Command [N].
         """
-        z = np.asarray(z, dtype=float)
-        if z.shape != (self._n_state,) or not all_finite(z.tolist()):
+        values = z
+        if not isinstance(z, tuple) or len(z) != self._n_state:
+            z = np.asarray(z, dtype=float)
+            if z.shape != (self._n_state,):
+                raise ControlLawError(f'state: expected {self._n_state} values, got {z}')
+            values = z.tolist()
+        if not all_finite(values):
             raise ControlLawError(f'state: expected {self._n_state} finite values, got {z}')
         u = self._minus_state_gain.dot(z)
-        periods = self._periods
+        periods, end = self._periods, self._end
         if periods:
-            end = self._next + self._capacity
             u += self._minus_history_gain.dot(self._issued[end - periods:end].ravel())
         if not all_finite(u.tolist()):
             raise ControlLawError(f'command is not finite: {u}')
         if self._capacity:
-            self._issued[self._next] = self._issued[self._next + self._capacity] = u
-            self._next = (self._next + 1) % self._capacity
+            if end == len(self._issued):
+                self._issued[:self._capacity] = self._issued[self._capacity:]
+                end = self._capacity
+            self._issued[end] = u
+            self._end = end + 1
         return u
