@@ -105,7 +105,6 @@ class WireFormat:
             index += count
         if [at for at, _, _ in ranges] != sorted(at for at, _, _ in ranges):
             raise ValueError(f'fields {fields}: not in the order they are serialized')
-        self._value_spans = [(at, count) for at, count, _ in ranges]
         marked_spans = [(self._stamp_at, self._stamp_at + _STAMP.size)] + [
             (at, at + 8 * count) for at, count, _ in ranges]
         static = _subtract(significant, marked_spans)
@@ -129,7 +128,13 @@ class WireFormat:
                 names += [f'v{i}' for i in range(value, value + count)]
                 value += count
         self._compile(struct.Struct(layout), names, statics)
-        # decode_many compares the static bytes of many messages a word at a time.
+        # decode_many reads many messages at once as records of the layout, and compares
+        # their static bytes a word at a time.
+        self._record = np.dtype({
+            'names': ['sec', 'nanosec'] + [f'span_{i}' for i in range(len(ranges))],
+            'formats': ['<i4', '<u4'] + [('<f8', (count,)) for _, count, _ in ranges],
+            'offsets': [self._stamp_at, self._stamp_at + 4] + [at for at, _, _ in ranges],
+            'itemsize': self.size})
         word = next(width for width in (8, 4, 2, 1) if self.size % width == 0)
         mask = np.zeros(self.size, dtype=np.uint8)
         for begin, end in static:
@@ -270,17 +275,14 @@ def fields(data):
         decoded = np.zeros(m, dtype=bool)
         if not rows.size:
             return stamps, values, decoded
-        block = np.frombuffer(joined, np.uint8).reshape(-1, size)
-        at = self._stamp_at
-        sec = block[:, at:at + 4].copy().view('<i4')[:, 0].astype(np.int64)
-        nanosec = block[:, at + 4:at + 8].copy().view('<u4')[:, 0].astype(np.int64)
-        found = np.concatenate([block[:, at:at + 8 * count].copy().view('<f8')
-                                for at, count in self._value_spans], axis=1)
-        fits = (np.all(block.view(self._word) & self._static_mask == self._static_words, axis=1)
+        records = np.frombuffer(joined, self._record)
+        words = np.frombuffer(joined, self._word).reshape(len(records), -1)
+        found = np.concatenate([records[name] for name in self._record.names[2:]], axis=1)
+        fits = (np.all(words & self._static_mask == self._static_words, axis=1)
                 & np.isfinite(found).all(axis=1))
         rows = rows[fits]
         decoded[rows] = True
-        stamps[rows] = (sec * NS_PER_S + nanosec)[fits]
+        stamps[rows] = records['sec'][fits] * np.int64(NS_PER_S) + records['nanosec'][fits]
         values[rows] = found[fits]
         return stamps, values, decoded
 
