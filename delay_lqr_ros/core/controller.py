@@ -33,9 +33,9 @@ class DelayCompensatedLaw:
         self._r = r
         self._capacity = max(capacity, design.l)
         # The issued commands, oldest first, the last `capacity` of them in
-        # _issued[_end - capacity:_end]: the last l are one contiguous slice.  When the end
-        # reaches the buffer's, the last `capacity` move to the front (once every
-        # `capacity` commands, a command written once).
+        # _issued[_end - capacity:_end], so that the last l are one contiguous slice.  Each
+        # command is written once; when the buffer is full, the last `capacity` commands
+        # move to its front (once every `capacity` commands).
         self._issued = np.zeros((2 * self._capacity, r))
         self._end = self._capacity
         self.retune(design)
