@@ -76,7 +76,7 @@ def spin_node(node_class, args=None):
         Command-line arguments for ``rclpy.init`` (default ``sys.argv``).
     """
     rclpy.init(args=args)
-    node = None
+    node = executor = None
     try:
         try:
             node = node_class()
@@ -90,6 +90,9 @@ def spin_node(node_class, args=None):
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        # The executor lets go of the node before the node is destroyed (as the harness does).
+        if executor is not None:
+            executor.shutdown()
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
