@@ -97,10 +97,24 @@ def run_nodes(command, params_file, env, out):
         for process in processes.values():
             if process.poll() is None:
                 process.send_signal(signal.SIGINT)
-        logs = {name: p.communicate(timeout=30)[0] for name, p in processes.items()}
+        logs = {name: stopped_output(p) for name, p in processes.items()}
     assert last_file.exists(), logs
     assert {name: p.returncode for name, p in processes.items()} == dict.fromkeys(NODES, 0), logs
     return json.loads((out / SUMMARY_FILE).read_text())
+
+
+def stopped_output(process, timeout=30.0):
+    """Return the output of a node told to stop; one that does not is aborted, with a trace.
+
+    SIGABRT makes the faulthandler that rclpy's EventsExecutor enables print the Python
+    stack of every thread, so a failing run says where the node hung.
+    """
+    try:
+        return process.communicate(timeout=timeout)[0]
+    except subprocess.TimeoutExpired:
+        process.send_signal(signal.SIGABRT)
+        output = process.communicate(timeout=timeout)[0]
+        return f'{output}\n(did not stop within {timeout:g} s of SIGINT: aborted)'
 
 
 def check_episode(summary, out, reference):
