@@ -197,16 +197,16 @@ class RecorderNode(Node):
             return
         result = replace(result, **self._faults())
         self._result = result
-        self._publish(result.summary(), complete=True)
+        summary = result.summary()
+        self._publish(summary, complete=True)
         failed = not result.stable or result.reason != 'completed'
         log = self.get_logger().error if failed else self.get_logger().info
-        peaks = result.peaks()
         log(f'episode {result.reason}: {result.samples} samples, peak drift '
-            f"{max(peaks['drift_m'], default=0.0):.4g} m, peak accel "
-            f"{max(peaks['accel_m_s2'], default=0.0):.4g} m/s^2, peak force "
-            f"{peaks['force_N']:.4g} N" + ('' if result.stable else ', UNSTABLE (diverged)')
+            f"{max(summary['drift_m'], default=0.0):.4g} m, peak accel "
+            f"{max(summary['accel_m_s2'], default=0.0):.4g} m/s^2, peak force "
+            f"{summary['force_N']:.4g} N" + ('' if result.stable else ', UNSTABLE (diverged)')
             + (f', {result.saturated_samples} saturated' if result.saturated_samples else '')
-            + (f", dropped {self._faults()['dropped']}" if self._faults()['dropped'] else ''))
+            + (f', dropped {result.dropped}' if result.dropped else ''))
         if self._config.output_dir:
             try:
                 paths = write_files(self._config.output_dir, result, self._bag)
