@@ -632,9 +632,10 @@ def run_stack_processes(setup, reference, sim_time, workdir, timeout):
     """Run the four node modules as processes on a params file and return the Outcome."""
     document = yaml.safe_load(default_config_path().read_text())
     document['/**']['ros__parameters']['use_sim_time'] = sim_time
-    document['plant']['ros__parameters'].update(duration=setup.duration, wait_for_recorder=True)
+    document['/**/plant']['ros__parameters'].update(duration=setup.duration,
+                                                    wait_for_recorder=True)
     output = pathlib.Path(workdir) / f'stack_{next(_runs)}'
-    document['recorder']['ros__parameters']['output_dir'] = str(output)
+    document['/**/recorder']['ros__parameters']['output_dir'] = str(output)
     params = output.with_suffix('.yaml')
     params.write_text(yaml.safe_dump(document))
     commands = {name: [sys.executable, '-m', f'delay_lqr_ros.nodes.{name}', '--ros-args',

@@ -83,12 +83,12 @@ def run_processes(setup, delay, workdir):
     """Run the episode as four node processes; return the report and each one's peak memory."""
     document = yaml.safe_load(default_config_path().read_text())
     document['/**']['ros__parameters'].update(mode='realtime', use_sim_time=False)
-    document['plant']['ros__parameters'].update(
+    document['/**/plant']['ros__parameters'].update(
         duration=setup.duration, wait_for_recorder=True, watchdog_timeout=PATIENT_WATCHDOG)
-    document['controller']['ros__parameters']['design_delay'] = delay
-    document['delay']['ros__parameters']['delay'] = delay
+    document['/**/controller']['ros__parameters']['design_delay'] = delay
+    document['/**/delay']['ros__parameters']['delay'] = delay
     out = pathlib.Path(workdir) / 'out'
-    document['recorder']['ros__parameters']['output_dir'] = str(out)
+    document['/**/recorder']['ros__parameters']['output_dir'] = str(out)
     params = pathlib.Path(workdir) / 'params.yaml'
     params.write_text(yaml.safe_dump(document))
     processes = {

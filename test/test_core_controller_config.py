@@ -68,14 +68,16 @@ def test_default_setup_is_the_paper():
     assert setup.r[0, 0] == 1.806e-10 and setup.pga_g == 0.12 and setup.duration == 8.0
 
 
-def test_setup_from_a_users_file(tmp_path):
+@pytest.mark.parametrize('prefix', ['', '/', '/**/'])
+def test_setup_from_a_users_file(tmp_path, prefix):
+    """A node's section is read under each name that matches the node ('controller', ...)."""
     path = tmp_path / 'two.yaml'
     path.write_text(
         '/**:\n  ros__parameters:\n    sample_period: 0.005\n    masses: [2000.0, 1000.0]\n'
         '    stiffnesses: [1.0e6, 5.0e5]\n    dampings: [100.0, 50.0]\n'
-        '    actuator_stories: [2]\ncontroller:\n  ros__parameters:\n'
+        f'    actuator_stories: [2]\n{prefix}controller:\n  ros__parameters:\n'
         '    q: [1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1]\n    r: [1.0e-8]\n'
-        '    design_delay: 0.05\ndelay:\n  ros__parameters:\n    delay: 0.05\n')
+        f'    design_delay: 0.05\n{prefix}delay:\n  ros__parameters:\n    delay: 0.05\n')
     setup = load_setup(path)
     assert setup.building.masses == (2000.0, 1000.0)
     np.testing.assert_array_equal(setup.q, np.eye(4))

@@ -92,7 +92,8 @@ def test_defaults_are_the_bundled_paper_yaml(setup):
         'plant': params.plant_defaults(setup), 'controller': params.controller_defaults(setup),
         'delay': params.delay_defaults(setup), 'recorder': params.recorder_defaults(setup)}
     for node, defaults in sections.items():
-        expected = {**document['/**']['ros__parameters'], **document[node]['ros__parameters']}
+        expected = {**document['/**']['ros__parameters'],
+                    **document[f'/**/{node}']['ros__parameters']}
         # use_sim_time is rclpy's own parameter, not one the nodes declare.
         expected.pop('use_sim_time')
         for name, value in expected.items():
@@ -180,3 +181,33 @@ def test_flat_weight_round_trips():
     full = np.array([[2.0, 1.0], [1.0, 3.0]])
     assert params.flat_weight(full) == [2.0, 1.0, 1.0, 3.0]
     assert params.flat_weight(np.diag([4.0, 5.0])) == [4.0, 5.0]
+
+
+@pytest.mark.parametrize('namespace', [None, '/rig1', '/lab/rig2'])
+def test_an_edited_paper_yaml_applies_to_the_nodes_in_any_namespace(tmp_path, namespace):
+    """Its node sections are '/**/<node>', which match the node in every namespace."""
+    from rclpy.context import Context
+
+    from delay_lqr_ros.nodes.controller import ControllerNode
+    from delay_lqr_ros.nodes.delay import DelayNode
+
+    document = yaml.safe_load(default_config_path().read_text())
+    document['/**/controller']['ros__parameters']['design_delay'] = 0.04
+    document['/**/delay']['ros__parameters']['delay'] = 0.03
+    path = tmp_path / 'rig.yaml'
+    path.write_text(yaml.safe_dump(document))
+    remap = ['-r', f'__ns:={namespace}'] if namespace else []
+    context = Context()
+    context.init(args=['--ros-args', '--params-file', str(path), *remap])
+    nodes = []
+    try:
+        nodes = [ControllerNode(context=context), DelayNode(context=context)]
+        assert [node.get_namespace() for node in nodes] == [namespace or '/'] * 2
+        assert nodes[0].get_parameter('design_delay').value == 0.04
+        assert nodes[1].get_parameter('delay').value == 0.03
+    finally:
+        for node in nodes:
+            node.destroy_node()
+        context.try_shutdown()
+    setup = load_setup(path)
+    assert (setup.design_delay, setup.delay) == (0.04, 0.03)

@@ -246,11 +246,11 @@ def params_file(tmp_path):
     """Write the paper set-up in real-time mode, a 2 s episode, lambda = 0.199 s."""
     document = yaml.safe_load(default_config_path().read_text())
     document['/**']['ros__parameters'].update(mode='realtime', use_sim_time=False)
-    document['plant']['ros__parameters'].update(
+    document['/**/plant']['ros__parameters'].update(
         duration=2.0, wait_for_recorder=True, **PATIENT['plant'])
-    document['controller']['ros__parameters']['design_delay'] = DELAY
-    document['delay']['ros__parameters']['delay'] = DELAY
-    document['recorder']['ros__parameters']['output_dir'] = str(tmp_path / 'out')
+    document['/**/controller']['ros__parameters']['design_delay'] = DELAY
+    document['/**/delay']['ros__parameters']['delay'] = DELAY
+    document['/**/recorder']['ros__parameters']['output_dir'] = str(tmp_path / 'out')
     path = tmp_path / 'params.yaml'
     path.write_text(yaml.safe_dump(document))
     return path

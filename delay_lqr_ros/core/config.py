@@ -2,9 +2,11 @@
 
 A set-up is read from a ROS 2 parameters file (the same file the nodes take
 with ``--params-file``): the '/**' section holds what every node needs (the
-building and the sampling period), the 'plant', 'controller' and 'delay'
-sections hold their own parameters.  The bundled ``config/paper.yaml`` is
-the paper's set-up and the default.
+building and the sampling period), the sections of the plant, the controller
+and the delay node their own parameters.  A node's section may be named
+'/**/plant' (the node in any namespace, as in the bundled file), 'plant' or
+'/plant'.  The bundled ``config/paper.yaml`` is the paper's set-up and the
+default.
 """
 
 from dataclasses import dataclass, field, replace
@@ -83,6 +85,16 @@ def _parameters(document, section, path):
     return node.get('ros__parameters') or {}
 
 
+def _node_parameters(document, node, path):
+    """Return the parameters of the sections of ``node`` in the root namespace (later wins)."""
+    names = {node, f'/{node}', f'/**/{node}'}
+    params = {}
+    for section in document:
+        if section in names:
+            params.update(_parameters(document, section, path))
+    return params
+
+
 def load_setup(path=None):
     """Read a set-up from a ROS 2 parameters file.
 
@@ -107,9 +119,9 @@ def load_setup(path=None):
         raise ConfigError(f'{path}: not valid YAML{where}: {what}') from exc
     if not isinstance(document, dict):
         raise ConfigError(f'{path}: expected a ROS 2 parameters file (a mapping of node names)')
-    params = {}
-    for section in ('/**', 'plant', 'controller', 'delay'):
-        params.update(_parameters(document, section, path))
+    params = _parameters(document, '/**', path)
+    for node in ('plant', 'controller', 'delay'):
+        params.update(_node_parameters(document, node, path))
     missing = [key for key in ('masses', 'stiffnesses', 'dampings', 'actuator_stories', 'q', 'r')
                if key not in params]
     if missing:
