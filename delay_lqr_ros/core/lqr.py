@@ -114,8 +114,11 @@ def dlqr(f, g, q, r):
     """
     _check_stabilizable(f, g)
     try:
-        s = solve_discrete_are(f, g, q, r)
-        k = np.linalg.solve(r + g.T @ s @ g, g.T @ s @ f)
+        # Weights near the float range overflow inside the solver; that is reported below as
+        # no finite solution, not as numpy warnings on the way.
+        with np.errstate(over='ignore', invalid='ignore'):
+            s = solve_discrete_are(f, g, q, r)
+            k = np.linalg.solve(r + g.T @ s @ g, g.T @ s @ f)
     except np.linalg.LinAlgError as exc:
         raise WeightError(f'Q, R: no finite LQR solution for these weights ({exc})') from None
     if not (np.all(np.isfinite(k)) and np.all(np.isfinite(s))):
