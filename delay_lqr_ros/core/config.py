@@ -2,11 +2,11 @@
 
 A set-up is read from a ROS 2 parameters file (the same file the nodes take
 with ``--params-file``): the '/**' section holds what every node needs (the
-building and the sampling period), the sections of the plant, the controller
-and the delay node their own parameters.  A node's section may be named
-'/**/plant' (the node in any namespace, as in the bundled file), 'plant' or
-'/plant'.  The bundled ``config/paper.yaml`` is the paper's set-up and the
-default.
+building and the sampling period), and the sections of the plant, the
+controller and the delay node hold their own parameters.  A node's section may
+be named '/**/plant' (the node in any namespace, as in the bundled file),
+'plant' or '/plant'.  The bundled ``config/paper.yaml`` is the paper's set-up
+and the default.
 """
 
 from dataclasses import dataclass, field, replace
@@ -119,7 +119,7 @@ def load_setup(path=None):
         raise ConfigError(f'{path}: not valid YAML{where}: {what}') from exc
     if not isinstance(document, dict):
         raise ConfigError(f'{path}: expected a ROS 2 parameters file (a mapping of node names)')
-    params = _parameters(document, '/**', path)
+    params = dict(_parameters(document, '/**', path))
     for node in ('plant', 'controller', 'delay'):
         params.update(_node_parameters(document, node, path))
     missing = [key for key in ('masses', 'stiffnesses', 'dampings', 'actuator_stories', 'q', 'r')
