@@ -98,8 +98,10 @@ def run_nodes(command, params_file, env, out):
             if process.poll() is None:
                 process.send_signal(signal.SIGINT)
         logs = {name: stopped_output(p) for name, p in processes.items()}
-    assert last_file.exists(), logs
-    assert {name: p.returncode for name, p in processes.items()} == dict.fromkeys(NODES, 0), logs
+    report = '\n'.join(f'--- {name} (exit status {process.returncode}):\n{logs[name]}'
+                       for name, process in processes.items())
+    assert last_file.exists(), report
+    assert {name: p.returncode for name, p in processes.items()} == dict.fromkeys(NODES, 0), report
     return json.loads((out / SUMMARY_FILE).read_text())
 
 
