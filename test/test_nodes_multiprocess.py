@@ -109,13 +109,18 @@ def stopped_output(process, timeout=30.0):
     """Return the output of a node told to stop; one that does not is aborted, with a trace.
 
     SIGABRT makes the faulthandler that rclpy's EventsExecutor enables print the Python
-    stack of every thread, so a failing run says where the node hung.
+    stack of every thread, so a failing run says where the node hung; a node that survives
+    even that is killed, so that no test leaves one behind (a hung node spins a core).
     """
     try:
         return process.communicate(timeout=timeout)[0]
     except subprocess.TimeoutExpired:
         process.send_signal(signal.SIGABRT)
-        output = process.communicate(timeout=timeout)[0]
+        try:
+            output = process.communicate(timeout=timeout)[0]
+        except subprocess.TimeoutExpired:
+            process.kill()
+            output = process.communicate()[0]
         return f'{output}\n(did not stop within {timeout:g} s of SIGINT: aborted)'
 
 
