@@ -1,5 +1,10 @@
 """The executor choice: EventsExecutor by default, a clean fallback, and nothing else."""
 
+import signal
+import subprocess
+import sys
+import time
+
 import pytest
 
 from conftest import require_rclpy
@@ -38,3 +43,39 @@ def test_other_kinds(ros_context):
     multi.shutdown()
     with pytest.raises(ValueError, match="executor: expected one of .*, got 'fast'"):
         executor.make_executor('fast', context=ros_context)
+
+
+HANGING_NODE = """
+import sys, time
+from rclpy.node import Node
+from delay_lqr_ros.nodes import executor
+
+class Hanging(Node):
+    def __init__(self):
+        super().__init__('hanging_teardown')
+        print('spinning', flush=True)
+
+    def destroy_node(self):
+        time.sleep(60)  # stands for a middleware teardown that never returns
+
+executor.TEARDOWN_TIMEOUT = float(sys.argv[1])
+executor.spin_node(Hanging, sys.argv[1:])
+"""
+"""A node whose destroy_node never returns, started with the teardown timeout [s]."""
+
+
+def test_a_node_whose_teardown_hangs_still_stops(subprocess_env):
+    """After SIGINT, a teardown past TEARDOWN_TIMEOUT ends the process with status 1."""
+    process = subprocess.Popen([sys.executable, '-c', HANGING_NODE, '0.5'], env=subprocess_env,
+                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        assert process.stdout.readline().strip() == 'spinning'
+        started = time.monotonic()
+        process.send_signal(signal.SIGINT)
+        output = process.communicate(timeout=20)[0]
+    finally:
+        process.kill()
+        process.wait()
+    assert process.returncode == 1
+    assert time.monotonic() - started < 10
+    assert 'Timeout (0:00:00.500000)!' in output and 'in destroy_node' in output, output

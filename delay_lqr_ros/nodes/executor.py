@@ -19,6 +19,7 @@ without ever firing a timer on both wheels, so :func:`spin_node` loops over
 'multi' is kept for measurements only.
 """
 
+import faulthandler
 import sys
 
 import rclpy
@@ -35,6 +36,8 @@ EXECUTORS = ('events', 'single', 'multi')
 SPIN_TIMEOUT = 0.5
 """Longest wait [s] of one spin_once before the node checks for shutdown again."""
 DEFAULT_EXECUTOR = 'events' if EventsExecutor is not None else 'single'
+TEARDOWN_TIMEOUT = 5.0
+"""Longest teardown [s] of a stopping node; a longer one ends the process with status 1."""
 
 
 def make_executor(kind=None, *, context=None):
@@ -66,7 +69,9 @@ def spin_node(node_class, args=None):
     """Run one node until Ctrl-C or shutdown: the body of each node's ``main``.
 
     A node whose parameters are invalid does not start: the reason is logged
-    and the process exits with status 1.
+    and the process exits with status 1.  A node whose teardown (after Ctrl-C
+    or shutdown) takes longer than :data:`TEARDOWN_TIMEOUT` prints the stacks
+    of its threads and exits with status 1.
 
     Parameters
     ----------
@@ -90,9 +95,17 @@ def spin_node(node_class, args=None):
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
-        # The executor lets go of the node before the node is destroyed (as the harness does).
-        if executor is not None:
-            executor.shutdown()
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+        # Fast DDS 3.2 has been seen to livelock in destroy_node when its peers stop at the
+        # same time (one thread spinning a core for good). faulthandler's watchdog is a C
+        # thread that needs no GIL: it prints where the teardown hangs and ends the process.
+        faulthandler.dump_traceback_later(TEARDOWN_TIMEOUT, exit=True)
+        try:
+            # The executor lets go of the node before the node is destroyed (as the harness
+            # does).
+            if executor is not None:
+                executor.shutdown()
+            if node is not None:
+                node.destroy_node()
+            rclpy.try_shutdown()
+        finally:
+            faulthandler.cancel_dump_traceback_later()
