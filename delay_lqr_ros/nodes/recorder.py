@@ -83,8 +83,10 @@ class RecorderNode(Node):
              lambda m: read_force(m, r, topics.ACTUATOR_COMMAND)),
             (topics.APPLIED_FORCE, 'applied', wire.force_format(r), lambda m: read_force(m, r)),
         )
-        self._inputs = {channel: (topic, layout, layout.reader(read))
-                        for topic, channel, layout, read in inputs}
+        self._inputs = {
+            channel: (topic, layout, layout.reader(read),
+                      MONOTONIC if topic == topics.APPLIED_FORCE else STRICT)
+            for topic, channel, layout, read in inputs}
         self._received = {channel: [] for channel in CHANNELS}
         """Messages of each channel received and not read yet (serialized)."""
         self._read = dict.fromkeys(CHANNELS, 0)
@@ -136,8 +138,7 @@ class RecorderNode(Node):
         received = self._received[channel]
         if not received:
             return
-        topic, layout, reader = self._inputs[channel]
-        order = MONOTONIC if topic == topics.APPLIED_FORCE else STRICT
+        topic, layout, reader, order = self._inputs[channel]
         stamps, values = self._guard.read_many(topic, layout, reader, received, order)
         self._read[channel] += len(received)
         received.clear()
