@@ -31,23 +31,30 @@ publishes while it spins).
 Samples/s is counted from the first sample to the recorder having the whole
 episode (startup and DDS discovery excluded), best of ``--repeat`` runs taken in
 turn.  ``% of (a)`` compares with the fastest correct loop (a) of the same
-process count and clock; ``% of (b)`` with the fastest correct loop (b).  The
-check column says whether a run delivered every sample exactly once with the
-expected stamps (loops) or reproduced the core simulation's peaks (stack).
+process count and clock; ``% of (b)`` with the fastest correct loop (b); the
+targets also give the stack's ratio to loop (a) round by round (the two runs
+of a round are made one after the other).  The check column says whether a
+run delivered every sample exactly once with the expected stamps (loops) or
+reproduced the core simulation's peaks (stack).
 
     python bench/bench_lockstep.py [--samples N] [--repeat R] [--distro-independent]
                                    [--executors events,single,multi] [--no-processes]
-                                   [--profile]
+                                   [--profile] [--instructions]
 
 ``--distro-independent`` measures only what every rclpy the package supports
 has (no ``rclpy.experimental``); the four-process stack still spins the
 package's default executor, which its nodes choose themselves.  ``--profile``
 runs one in-process stack episode under cProfile instead and prints where the
-time goes per sample.  The benchmark confines DDS to this machine and to a
+time goes per sample.  ``--instructions`` counts, instead of timing, the
+instructions per sample of the one-process stack and loop (a) under
+valgrind's callgrind: a count other tenants of the machine do not change
+(the clock also sees the caches, which it cannot).  The benchmark confines DDS to this machine and to a
 domain of its own (``--domain-id``) and stops every process it starts.
 """
 
 import argparse
+import concurrent.futures
+import contextlib
 import cProfile
 import gc
 import itertools
@@ -55,7 +62,9 @@ import json
 import os
 import pathlib
 import pstats
+import queue
 import re
+import shutil
 import signal
 import subprocess
 import sys
@@ -105,6 +114,11 @@ EPISODE_START = re.compile(r'\[([0-9.]+)\] \[(?:[^\]]*\.)?plant\]: peers matched
 EPISODE_RECORDED = re.compile(r'\[([0-9.]+)\] \[(?:[^\]]*\.)?recorder\]: episode completed')
 REPORT = 'BENCH '
 """Prefix of the lines a loop node process prints for the benchmark."""
+MAX_DOMAIN_ID = 232
+"""Highest ROS_DOMAIN_ID Fast DDS can open ports for (with its default port base)."""
+INSTRUCTION_SAMPLES = (500, 2500)
+"""Episode lengths counted with ``--instructions``: the difference of their counts, divided by
+the difference of their samples, is a sample's count (startup and discovery cancel out)."""
 _runs = itertools.count()
 
 
@@ -430,8 +444,9 @@ def spin_guarded(executor, done, progress, stall, timeout):
     return 'ok'
 
 
-def run_loop_in_process(full, kind, sim_time, spec, stall, timeout):
-    """Run a bare loop in one process and return its Outcome."""
+def run_loop_in_process(full, kind, sim_time, spec, stall, timeout,
+                        measured=contextlib.nullcontext):
+    """Run a bare loop in one process and return its Outcome (``measured()`` wraps the spin)."""
     context = Context()
     context.init(args=[])
     executor, nodes = None, {}
@@ -445,7 +460,8 @@ def run_loop_in_process(full, kind, sim_time, spec, stall, timeout):
             executor.add_node(node)
         plant = nodes['plant']
         end = nodes['recorder'] if full else plant
-        check = spin_guarded(executor, end.done, lambda: plant.k, stall, timeout)
+        with measured():
+            check = spin_guarded(executor, end.done, lambda: plant.k, stall, timeout)
         if check != 'ok':
             return Outcome.failed(check, plant.k, plant.t0 and time.perf_counter() - plant.t0)
         if full and any(n != spec.samples for n in end.counts.values()) or plant.errors:
@@ -477,16 +493,21 @@ def check_peaks(peaks, reference, samples, expected_samples):
     return 'ok'
 
 
-def run_stack_in_process(setup, reference, kind, sim_time, stall, timeout):
-    """Run the four nodes in one process (the harness's Episode) and return its Outcome."""
+def run_stack_in_process(setup, reference, kind, sim_time, stall, timeout,
+                         measured=contextlib.nullcontext):
+    """Run the four nodes in one process (the harness's Episode) and return its Outcome.
+
+    ``measured()`` wraps the spin from the first sample to the recorded episode.
+    """
     with Episode(setup, executor=kind, use_sim_time=sim_time) as episode:
         plant, done = episode.plant, episode.recorder.done
         deadline = time.monotonic() + STARTUP_TIMEOUT
         while plant.sample < 1 and not done.done() and time.monotonic() < deadline:
             episode.executor.spin_once(timeout_sec=STARTUP_POLL)
-        start, t0 = plant.sample, time.perf_counter()
-        check = spin_guarded(episode.executor, done, lambda: plant.sample, stall, timeout)
-        seconds = time.perf_counter() - t0
+        with measured():
+            start, t0 = plant.sample, time.perf_counter()
+            check = spin_guarded(episode.executor, done, lambda: plant.sample, stall, timeout)
+            seconds = time.perf_counter() - t0
         if check != 'ok':
             return Outcome.failed(check, plant.sample - start, seconds)
         result = done.result()
@@ -514,6 +535,99 @@ def profile_stack(setup, sim_time, lines):
         where = f'{pathlib.Path(path).name}:{line}' if line else path
         print(f'{1e6 * tottime / samples:17.1f} {1e6 * cumtime / samples:17.1f} '
               f'{calls / samples:12.2f}  {name} ({where})')
+
+
+# -- instructions ------------------------------------------------------------------------------
+
+COUNT_STALL, COUNT_TIMEOUT = 120.0, 3600.0
+"""Stall and timeout [s] of an episode under callgrind, which runs it about 50 times slower."""
+
+
+@contextlib.contextmanager
+def callgrind_counting():
+    """Count instructions only inside the block (this process runs under callgrind)."""
+    switch = ['callgrind_control', '--instr=on', str(os.getpid())]
+    subprocess.run(switch, check=True, capture_output=True)
+    try:
+        yield
+    finally:
+        switch[1] = '--instr=off'
+        subprocess.run(switch, check=True, capture_output=True)
+
+
+def run_counted(loop, kind, sim_time, setup):
+    """Be a ``--count`` child: one in-process episode, callgrind counting its spin only."""
+    if loop == 'stack':
+        outcome = run_stack_in_process(setup, reference_peaks(setup), kind, sim_time,
+                                       COUNT_STALL, COUNT_TIMEOUT, measured=callgrind_counting)
+    else:
+        outcome = run_loop_in_process(True, kind, sim_time, LoopSpec.of(setup), COUNT_STALL,
+                                      COUNT_TIMEOUT, measured=callgrind_counting)
+    print(REPORT + json.dumps({'check': outcome.check}), flush=True)
+
+
+def count_instructions(loop, kind, sim_time, samples, domain_id):
+    """Return the instructions callgrind counts in the spin of an episode, or what failed.
+
+    Returns
+    -------
+    count : int or None
+    check : str
+        'ok', or why there is no count.
+    """
+    argv = ['valgrind', '--tool=callgrind', '--callgrind-out-file=/dev/null',
+            '--instr-atstart=no', '--trace-children=yes',  # the ROS wheels re-exec Python
+            '--trace-children-skip=*callgrind_control*', sys.executable,
+            str(pathlib.Path(__file__).resolve()), '--count', loop, '--executor', kind,
+            '--samples', str(samples), '--domain-id', str(domain_id)] + ['--sim-time'] * sim_time
+    proc = subprocess.run(argv, env=child_env(), stdin=subprocess.DEVNULL,
+                          capture_output=True, text=True)
+    collected = re.findall(r'Collected : (\d+)', proc.stderr)
+    check = reports(proc.stdout.splitlines()).get('check', 'no report')
+    if proc.returncode or check != 'ok' or not collected:
+        python = [line for line in proc.stderr.splitlines() if not line.startswith('==')]
+        return None, f'failed (status {proc.returncode}): {check}; ' + ' | '.join(python[-3:])
+    return int(collected[-1]), 'ok'
+
+
+def print_instructions(kind, domain_id):
+    """Print callgrind's instructions per sample of the one-process stack and loop (a)."""
+    runs = [(loop, sim_time, samples) for sim_time in (False, True) for loop in ('stack', 'a')
+            for samples in INSTRUCTION_SAMPLES]
+    workers = os.cpu_count() or 1
+    domains = queue.SimpleQueue()  # one domain per child running at once
+    for slot in range(workers):
+        domains.put(domain_id + slot if domain_id + slot <= MAX_DOMAIN_ID else domain_id - slot)
+
+    def count(run):
+        domain = domains.get()
+        try:
+            return count_instructions(run[0], kind, run[1], run[2], domain)
+        finally:
+            domains.put(domain)
+
+    with concurrent.futures.ThreadPoolExecutor(workers) as pool:
+        counts = dict(zip(runs, pool.map(count, runs)))
+    short, long = INSTRUCTION_SAMPLES
+    print(f'instructions per sample counted by callgrind, one process, {kind} executor: '
+          f'(count of {long} samples - count of {short}) / {long - short}, the spin only')
+    print(f'{"configuration":22s} {"instructions/sample":>19s} {"(a) / stack":>11s}  check')
+    for sim_time in (False, True):
+        clock = 'sim time' if sim_time else 'wall clock'
+        rows = {}
+        for loop in ('stack', 'a'):
+            (first, check), (second, check_second) = (
+                counts[(loop, sim_time, samples)] for samples in INSTRUCTION_SAMPLES)
+            if first is None or second is None:
+                rows[loop] = None, check if first is None else check_second
+            else:
+                rows[loop] = (second - first) / (long - short), 'ok'
+        stack, a = rows['stack'][0], rows['a'][0]
+        ratio = f'{100 * a / stack:.0f} %' if stack and a else '-'
+        for loop, name, shown in (('stack', 'stack', ratio), ('a', 'loop (a)', '')):
+            value, check = rows[loop]
+            value = '-' if value is None else f'{value:,.0f}'
+            print(f'{name + ", " + clock:22s} {value:>19s} {shown:>11s}  {check}')
 
 
 # -- four processes ----------------------------------------------------------------------------
@@ -773,8 +887,12 @@ def percent(rate, ref):
     return '-' if not ref or np.isnan(rate) else f'{100 * rate / ref:.0f} %'
 
 
-def print_table(runs, best):
-    """Print the table of the best rates and the targets of the issue."""
+def print_table(runs, best, rounds):
+    """Print the table of the best rates and the targets of the issue.
+
+    ``rounds[run]`` holds the rate of each round of a run (NaN where it failed): the targets
+    also give the median and the range of the stack's ratio to loop (a) round by round.
+    """
     def reference(loop, processes, sim_time):
         """Return the fastest correct run of a loop, or None."""
         candidates = [r for r in runs if r[1:3] == (loop, processes) and best[r].ok
@@ -808,14 +926,19 @@ def print_table(runs, best):
           'stopped.  Fastest correct executor: '
           + ', '.join(f'{label} {run[3]}' for label, run in refs if run) + '.')
     for sim_time in (False, True):
-        stack = rate_of(reference('stack', 1, sim_time))
-        ref_a = rate_of(reference('a', 1, sim_time))
+        best_stack, best_a = reference('stack', 1, sim_time), reference('a', 1, sim_time)
+        stack, ref_a = rate_of(best_stack), rate_of(best_a)
         if not stack or not ref_a or not ref_b:
             continue
+        paired = np.array(rounds[best_stack]) / np.array(rounds[best_a])
+        paired = 100 * paired[np.isfinite(paired)]
+        by_round = (f'; round by round {np.median(paired):.0f} % median, '
+                    f'{paired.min():.0f}-{paired.max():.0f} %' if paired.size else '')
         print(f"targets, one process, {'sim time' if sim_time else 'wall clock'}: stack "
               f'{100 * stack / ref_a:.0f} % of (a) (target >= 75 %: '
-              f"{'met' if stack >= 0.75 * ref_a else 'MISSED'}), {100 * stack / ref_b:.0f} % of "
-              f"(b) (target >= 45 %: {'met' if stack >= 0.45 * ref_b else 'MISSED'})")
+              f"{'met' if stack >= 0.75 * ref_a else 'MISSED'}{by_round}), "
+              f'{100 * stack / ref_b:.0f} % of (b) (target >= 45 %: '
+              f"{'met' if stack >= 0.45 * ref_b else 'MISSED'})")
 
 
 def confine_dds(domain_id):
@@ -840,6 +963,9 @@ def main():
                         help='skip the four-process runs')
     parser.add_argument('--profile', action='store_true',
                         help='profile one in-process stack episode instead')
+    parser.add_argument('--instructions', action='store_true',
+                        help='count instructions per sample under callgrind instead of timing '
+                             '(one process, stack and loop (a); needs valgrind)')
     parser.add_argument('--stall', type=float, default=5.0,
                         help='seconds without a sample that end a run as stalled')
     parser.add_argument('--timeout', type=float, default=60.0,
@@ -847,10 +973,13 @@ def main():
     parser.add_argument('--domain-id', type=int, default=120 + os.getpid() % 100,
                         help='private ROS_DOMAIN_ID (default 120 + pid %% 100)')
     parser.add_argument('--child', choices=NODE_ORDER, help=argparse.SUPPRESS)
+    parser.add_argument('--count', choices=('stack', 'a'), help=argparse.SUPPRESS)
     parser.add_argument('--executor', choices=executors.EXECUTORS, help=argparse.SUPPRESS)
     parser.add_argument('--sim-time', action='store_true', help=argparse.SUPPRESS)
     parser.add_argument('--child-timeout', type=float, default=60.0, help=argparse.SUPPRESS)
     args = parser.parse_args()
+    if not 0 <= args.domain_id <= MAX_DOMAIN_ID:
+        parser.error(f'--domain-id: expected 0 to {MAX_DOMAIN_ID}, got {args.domain_id}')
     setup = load_setup()
     if args.samples is not None:
         setup = setup.with_changes(duration=args.samples * setup.sample_period)
@@ -860,6 +989,9 @@ def main():
                   args.child_timeout)
         return
     confine_dds(args.domain_id)
+    if args.count:
+        run_counted(args.count, args.executor, args.sim_time, setup)
+        return
     if args.profile:
         for sim_time in (False, True):
             profile_stack(setup, sim_time, lines=30)
@@ -870,6 +1002,13 @@ def main():
         parser.error(f'--executors: expected events, single or multi, got {args.executors}')
     kinds = [kind for kind in ('events', 'single', 'multi') if kind in chosen and not (
         kind == 'events' and (args.distro_independent or executors.EventsExecutor is None))]
+    if args.instructions:
+        if not (shutil.which('valgrind') and shutil.which('callgrind_control')):
+            parser.error('--instructions: valgrind not found (e.g. apt install valgrind)')
+        if not kinds:
+            parser.error('--instructions: no executor left to measure')
+        print_instructions(kinds[0], args.domain_id)
+        return
     runs = configurations(kinds, args.processes)
     reference = reference_peaks(setup)
     best = {}
@@ -878,12 +1017,15 @@ def main():
           f'{args.repeat}, ROS_DOMAIN_ID {args.domain_id}, {os.cpu_count()} CPUs, load '
           f'{os.getloadavg()[0]:.2f}', flush=True)
     failures = {run: [] for run in runs}
+    rounds = {run: [] for run in runs}
     with tempfile.TemporaryDirectory(prefix='bench_lockstep_') as workdir:
         for repeat in range(args.repeat):
             for run in runs:
                 if run in best and not best[run].ok:
+                    rounds[run].append(float('nan'))
                     continue  # every run so far failed: do not wait for it again
                 outcome = measure(run, setup, reference, args, workdir)
+                rounds[run].append(outcome.rate if outcome.ok else float('nan'))
                 print(f'  run {repeat + 1}: {run[0]}, {run[2]} process(es), {run[3]}: '
                       f'{outcome.rate:,.0f} samples/s, {outcome.check}', file=sys.stderr,
                       flush=True)
@@ -895,7 +1037,7 @@ def main():
     for run, failed in failures.items():
         if failed and best[run].ok:
             best[run] = Outcome(best[run].rate, f'ok; {len(failed)} run(s) failed: {failed[0]}')
-    print_table(runs, best)
+    print_table(runs, best, rounds)
     print(f'load average at the end: {os.getloadavg()[0]:.2f}')
 
 
