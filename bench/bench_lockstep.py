@@ -48,8 +48,9 @@ runs one in-process stack episode under cProfile instead and prints where the
 time goes per sample.  ``--instructions`` counts, instead of timing, the
 instructions per sample of the one-process stack and loop (a) under
 valgrind's callgrind: a count other tenants of the machine do not change
-(the clock also sees the caches, which it cannot).  The benchmark confines DDS to this machine and to a
-domain of its own (``--domain-id``) and stops every process it starts.
+(the clock also sees the caches, which it cannot).  The benchmark confines
+DDS to this machine and to a domain of its own (``--domain-id``) and stops
+every process it starts.
 """
 
 import argparse
