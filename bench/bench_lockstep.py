@@ -581,8 +581,9 @@ def count_instructions(loop, kind, sim_time, samples, domain_id):
             '--trace-children-skip=*callgrind_control*', sys.executable,
             str(pathlib.Path(__file__).resolve()), '--count', loop, '--executor', kind,
             '--samples', str(samples), '--domain-id', str(domain_id)] + ['--sim-time'] * sim_time
-    proc = subprocess.run(argv, env=child_env(), stdin=subprocess.DEVNULL,
-                          capture_output=True, text=True)
+    env = dict(child_env(), PYTHONHASHSEED='0')  # the same dict layouts in every run
+    proc = subprocess.run(argv, env=env, stdin=subprocess.DEVNULL, capture_output=True,
+                          text=True)
     collected = re.findall(r'Collected : (\d+)', proc.stderr)
     check = reports(proc.stdout.splitlines()).get('check', 'no report')
     if proc.returncode or check != 'ok' or not collected:
