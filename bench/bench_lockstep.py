@@ -540,8 +540,10 @@ def profile_stack(setup, sim_time, lines):
 
 # -- instructions ------------------------------------------------------------------------------
 
-COUNT_STALL, COUNT_TIMEOUT = 120.0, 3600.0
+COUNT_STALL, COUNT_TIMEOUT = 60.0, 300.0
 """Stall and timeout [s] of an episode under callgrind, which runs it about 50 times slower."""
+COUNT_LIMIT = 600.0
+"""Longest run [s] of a process under callgrind, startup included (valgrind can hang)."""
 
 
 @contextlib.contextmanager
@@ -582,8 +584,11 @@ def count_instructions(loop, kind, sim_time, samples, domain_id):
             str(pathlib.Path(__file__).resolve()), '--count', loop, '--executor', kind,
             '--samples', str(samples), '--domain-id', str(domain_id)] + ['--sim-time'] * sim_time
     env = dict(child_env(), PYTHONHASHSEED='0')  # the same dict layouts in every run
-    proc = subprocess.run(argv, env=env, stdin=subprocess.DEVNULL, capture_output=True,
-                          text=True)
+    try:
+        proc = subprocess.run(argv, env=env, stdin=subprocess.DEVNULL, capture_output=True,
+                              text=True, timeout=COUNT_LIMIT)
+    except subprocess.TimeoutExpired:
+        return None, f'failed: no end within {COUNT_LIMIT:g} s (killed)'
     collected = re.findall(r'Collected : (\d+)', proc.stderr)
     check = reports(proc.stdout.splitlines()).get('check', 'no report')
     if proc.returncode or check != 'ok' or not collected:
