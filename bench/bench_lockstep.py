@@ -601,7 +601,7 @@ def print_instructions(kind, domain_id):
     """Print callgrind's instructions per sample of the one-process stack and loop (a)."""
     runs = [(loop, sim_time, samples) for sim_time in (False, True) for loop in ('stack', 'a')
             for samples in INSTRUCTION_SAMPLES]
-    workers = os.cpu_count() or 1
+    workers = min(len(runs), os.cpu_count() or 1)
     domains = queue.SimpleQueue()  # one domain per child running at once
     for slot in range(workers):
         domains.put(domain_id + slot if domain_id + slot <= MAX_DOMAIN_ID else domain_id - slot)
