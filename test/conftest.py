@@ -11,6 +11,8 @@ Environment read by the tests:
     where rclpy is missing (CI sets it, so CI cannot pass by skipping them).
 ``DELAY_LQR_REQUIRE_INSTALLED=1``
     the package must be installed (pip or colcon), not only importable from the source tree.
+``DELAY_LQR_TEST_DOMAIN_ID``
+    the ROS domain id of this run (default: 42 + pid % 50), to keep concurrent runs apart.
 ``DELAY_LQR_COLCON_PREFIX``
     the package's colcon install prefix (what ``ros2 pkg prefix delay_lqr_ros`` prints: the
     directory holding ``lib/delay_lqr_ros/`` and ``share/delay_lqr_ros/``); tests then check
@@ -25,7 +27,8 @@ import pytest
 
 # A private domain per test process, so two test runs on one machine never see each other.
 # 42..91 keeps clear of the default domain 0 and inside Fast DDS's valid port range.
-ROS_DOMAIN_ID = str(42 + os.getpid() % 50)
+# DELAY_LQR_TEST_DOMAIN_ID fixes it, for test runs started side by side on purpose.
+ROS_DOMAIN_ID = os.environ.get('DELAY_LQR_TEST_DOMAIN_ID') or str(42 + os.getpid() % 50)
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ['ROS_DOMAIN_ID'] = ROS_DOMAIN_ID
 # Static peers would be contacted whatever the range; the deprecated ROS_LOCALHOST_ONLY is
