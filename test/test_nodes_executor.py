@@ -53,7 +53,15 @@ from delay_lqr_ros.nodes import executor
 class Hanging(Node):
     def __init__(self):
         super().__init__('hanging_teardown')
-        print('spinning', flush=True)
+        # Printed from the spin loop, not from here: a SIGINT that came during construction
+        # would stop the process before there is a node to tear down.
+        self._said = False
+        self.create_timer(0.01, self._say)
+
+    def _say(self):
+        if not self._said:
+            self._said = True
+            print('spinning', flush=True)
 
     def destroy_node(self):
         time.sleep(60)  # stands for a middleware teardown that never returns
