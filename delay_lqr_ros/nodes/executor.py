@@ -1,16 +1,9 @@
 """The one place that chooses the executor the nodes spin in.
 
-Measured here (2 cores, Kilted 9.1.2 wheels, ``bench/bench_lockstep.py``), the
-four nodes in one process running the paper's 8 s episode (4000 lockstep
-samples), best of 8, wall clock (sim time in parentheses):
-
-================================  =========================  ==================
-executor                          wall time per episode      samples/s
-================================  =========================  ==================
-``EventsExecutor``                0.27 s (0.35 s)            14,700 (11,300)
-``SingleThreadedExecutor``        3.8 s (4.7 s)              1,050 (860)
-``MultiThreadedExecutor``         stalls or times out        5-35
-================================  =========================  ==================
+The EventsExecutor is the default (the SingleThreadedExecutor where rclpy has
+none): it runs the four nodes much faster than the SingleThreadedExecutor, and
+the MultiThreadedExecutor stalls.  The rates, measured with
+``bench/bench_lockstep.py``, are in docs/benchmarks.md ("Lockstep throughput").
 
 The EventsExecutor deadlocks when another thread publishes while it spins, so
 the nodes publish only from their callbacks and timers.  Its ``spin()`` busy-waits
