@@ -55,7 +55,7 @@ def node_parameters(setup, *, control=True, method='predictor', output_dir='',
     output_dir : str
         Recorder output directory; '' writes nothing.
     use_sim_time : bool
-        Run the nodes on the plant's /clock (default, design.md section 4).  Their
+        Run the nodes on the plant's /clock (default; docs/nodes.md, "Sim time").  Their
         stamps come from the sample index, not from their clocks, so False gives
         the same results and saves a /clock callback per node and sample.
     mode : {'lockstep', 'realtime'}

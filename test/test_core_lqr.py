@@ -57,7 +57,7 @@ def test_predictor_equals_augmented_dare(setup, periods, mbar, two_actuators):
 
 
 def test_whole_period_predictor_is_dlqr_on_the_predicted_state(setup):
-    """With mbar = 0, L1 = K0 F^l and L_{j+2} = K0 F^(l-1-j) G (design.md, closed form)."""
+    """With mbar = 0, L1 = K0 F^l and L_{j+2} = K0 F^(l-1-j) G (the closed form)."""
     a, b, _ = setup.building.state_space()
     f, g, _ = discretize(a, b, setup.sample_period)
     k0, _ = dlqr(f, g, setup.q, setup.r)

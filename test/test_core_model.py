@@ -8,7 +8,7 @@ from delay_lqr_ros.core.model import ModelError, ShearBuilding
 
 def test_paper_building_modal_frequencies_and_damping(setup):
     building = setup.building
-    # design.md: modal frequencies 2.217, 6.213, 8.978 Hz; first-mode damping about 1 %.
+    # The paper's building: modal frequencies 2.217, 6.213, 8.978 Hz; first-mode damping 1 %.
     np.testing.assert_allclose(building.modal_frequencies(), [2.217, 6.213, 8.978], atol=1e-3)
     a, _, _ = building.state_space()
     eig = np.linalg.eigvals(a)
