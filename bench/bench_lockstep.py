@@ -98,7 +98,7 @@ from delay_lqr_ros.nodes import executor as executors
 from delay_lqr_ros.nodes import topics, wire
 from delay_lqr_ros.nodes.messages import (
     clock_message, force_message, set_stamp, stamp_ns, state_message)
-from delay_lqr_ros.nodes.params import DEFAULT_CLOCK_PERIOD
+from delay_lqr_ros.nodes.plant_params import DEFAULT_CLOCK_PERIOD
 
 IN_PROCESS_SETTLE = 0.05
 """Wait [s] after the loop's peers are matched in one process (as the harness's plant)."""

@@ -20,14 +20,11 @@ import numpy as np
 
 from . import experiments
 from .core.config import load_setup
-from .core.ground_motion import episode_samples
 from .core.lqr import design_gain, METHODS, weight_matrix
+from .core.setup_check import check_delays, check_setup
 from .core.stability import delay_margin
 from .experiments import ENGINES, episode_peaks, episode_run
 
-MAX_DELAY_PERIODS = 1000
-"""Longest delay the CLI takes, in sample periods (2 s at T = 2 ms): a gain, margin or
-stability map for more is refused rather than attempted."""
 MAX_GRID = 10_000
 """Most delays of a ``sweep`` or of each axis of a ``map``."""
 
@@ -234,19 +231,10 @@ def setup_from_args(args):
     elif 'design_delay' in changes:
         changes['delay'] = changes['design_delay']
     setup = setup.with_changes(**changes)
-    episode_samples(setup.duration, setup.sample_period)
-    _check_delays(setup, [setup.design_delay], '--design-delay')
-    _check_delays(setup, [setup.delay], '--delay')
+    check_delays([setup.design_delay], setup.sample_period, '--design-delay')
+    check_delays([setup.delay], setup.sample_period, '--delay')
+    check_setup(setup)
     return setup
-
-
-def _check_delays(setup, delays, what):
-    """Raise CliError unless every delay is at most MAX_DELAY_PERIODS sample periods."""
-    longest = MAX_DELAY_PERIODS * setup.sample_period
-    largest = max(delays, default=0.0)
-    if largest > longest * (1 + 1e-12):
-        raise CliError(f'{what}: expected delays up to {MAX_DELAY_PERIODS} sample periods '
-                       f'({longest:g} s at T = {setup.sample_period:g} s), got {largest:g} s')
 
 
 def _grid(setup, values, what):
@@ -254,7 +242,7 @@ def _grid(setup, values, what):
     if values[2] > MAX_GRID:
         raise CliError(f'{what}: expected at most {MAX_GRID} delays, got {values[2]:g}')
     delays = experiments.sweep_delays(*values, what=what)
-    _check_delays(setup, delays, what)
+    check_delays(delays, setup.sample_period, what)
     return delays
 
 
@@ -423,7 +411,7 @@ def _sweep(args, setup):
         start if args.start is None else args.start, stop if args.stop is None else args.stop,
         count if args.count is None else args.count, args.fractional, setup.sample_period,
         what='--from/--to/--count/--fractional')
-    _check_delays(setup, delays, '--to')
+    check_delays(delays, setup.sample_period, '--to')
     with _progress_bar(args, setup.n_samples + len(delays), 'sweep') as bar:
         runs = experiments.delay_sweep(setup, delays, matched, args.method, bar.update)
     rows = [{'delay_s': float(x), 'peaks': peaks_json(p)} for x, p in zip(delays, runs)]

@@ -21,14 +21,18 @@ from rclpy.parameter import Parameter
 from .core.blas import blas_single_threaded
 from .core.config import load_setup
 from .core.stability import spectral_radius
+from .nodes.common_params import LOCKSTEP, REALTIME
 from .nodes.controller import ControllerNode
+from .nodes.controller_params import CONTROLLER_SPECS
 from .nodes.delay import DelayNode
+from .nodes.delay_params import DELAY_SPECS
 from .nodes.executor import make_executor
 from .nodes.faults import PeerTimeoutError
-from .nodes.params import controller_defaults, delay_defaults, LOCKSTEP, plant_defaults
-from .nodes.params import REALTIME, recorder_defaults
+from .nodes.parameters import defaults
+from .nodes.plant_params import PLANT_SPECS
 from .nodes.plant import PlantNode
 from .nodes.recorder import RecorderNode
+from .nodes.recorder_params import RECORDER_SPECS
 from .nodes.recording import EpisodeResult
 
 __all__ = ['Episode', 'EpisodeResult', 'node_parameters', 'PeerTimeoutError', 'run_episode']
@@ -71,12 +75,13 @@ def node_parameters(setup, *, control=True, method='predictor', output_dir='',
         Node name -> list of rclpy.parameter.Parameter.
     """
     values = {
-        'plant': {**plant_defaults(setup), 'wait_for_recorder': True,
+        'plant': {**defaults(PLANT_SPECS, setup), 'wait_for_recorder': True,
                   'startup_delay': HARNESS_STARTUP_DELAY, 'mode': mode},
-        'controller': {**controller_defaults(setup), 'gain_method': method,
+        'controller': {**defaults(CONTROLLER_SPECS, setup), 'gain_method': method,
                        'enabled': bool(control)},
-        'delay': {**delay_defaults(setup), 'mode': mode},
-        'recorder': {**recorder_defaults(setup), 'output_dir': str(output_dir), 'mode': mode},
+        'delay': {**defaults(DELAY_SPECS, setup), 'mode': mode},
+        'recorder': {**defaults(RECORDER_SPECS, setup), 'output_dir': str(output_dir),
+                     'mode': mode},
     }
     for node, node_values in (overrides or {}).items():
         values[node].update(node_values)

@@ -23,21 +23,25 @@ require_rclpy()
 
 from rclpy.parameter import Parameter  # noqa: E402
 
-from delay_lqr_ros.nodes import params  # noqa: E402
+from delay_lqr_ros.nodes import parameters as params  # noqa: E402
+from delay_lqr_ros.nodes.common_params import DEFAULT_MAX_DELAY  # noqa: E402
 from delay_lqr_ros.nodes.controller import ControllerNode  # noqa: E402
+from delay_lqr_ros.nodes.controller_params import CONTROLLER_SPECS  # noqa: E402
 from delay_lqr_ros.nodes.delay import DelayNode  # noqa: E402
+from delay_lqr_ros.nodes.delay_params import DELAY_SPECS  # noqa: E402
 from delay_lqr_ros.nodes.plant import PlantNode  # noqa: E402
+from delay_lqr_ros.nodes.plant_params import PLANT_SPECS  # noqa: E402
 from delay_lqr_ros.nodes.recorder import RecorderNode  # noqa: E402
+from delay_lqr_ros.nodes.recorder_params import RECORDER_SPECS  # noqa: E402
 
 T = 0.002
 SETTINGS = settings(max_examples=80, deadline=None,
                     suppress_health_check=[HealthCheck.function_scoped_fixture])
-SPECS = {'plant': params.PLANT_SPECS, 'controller': params.CONTROLLER_SPECS,
-         'delay': params.DELAY_SPECS, 'recorder': params.RECORDER_SPECS}
+SPECS = {'plant': PLANT_SPECS, 'controller': CONTROLLER_SPECS, 'delay': DELAY_SPECS,
+         'recorder': RECORDER_SPECS}
 NODES = {'plant': PlantNode, 'controller': ControllerNode, 'delay': DelayNode,
          'recorder': RecorderNode}
-DEFAULTS = {'plant': params.plant_defaults(), 'controller': params.controller_defaults(),
-            'delay': params.delay_defaults(), 'recorder': params.recorder_defaults()}
+DEFAULTS = {node: params.defaults(specs) for node, specs in SPECS.items()}
 NON_FINITE = st.sampled_from([math.nan, math.inf, -math.inf])
 HUGE = st.sampled_from([1e300, -1e300, 1.7e308, 4.6e18, -4.6e18])
 INT_MAX = 2**62
@@ -73,7 +77,7 @@ WRONG_TYPE = {
 
 
 def wrong_type(spec):
-    return WRONG_TYPE[spec.kind].map(lambda value: (value, False))
+    return WRONG_TYPE[spec.type].map(lambda value: (value, False))
 
 
 # -- values of the right type, judged by the documented rules -----------------------------------
@@ -152,8 +156,8 @@ def strings(valid, invalid):
 NOT_A_RECORD = st.text(alphabet='xyz_-/', min_size=1, max_size=8).filter(
     lambda s: not s.lower().endswith(('.csv', '.at2')))
 RULES = {
-    'delay': numbers(0.0, params.DEFAULT_MAX_DELAY),
-    'design_delay': numbers(0.0, params.DEFAULT_MAX_DELAY),
+    'delay': numbers(0.0, DEFAULT_MAX_DELAY),
+    'design_delay': numbers(0.0, DEFAULT_MAX_DELAY),
     'q': weights(6, definite=False),
     'r': weights(1, definite=True),
     'gain_method': strings(['predictor', 'dare'], _TEXT.filter(

@@ -13,10 +13,15 @@ require_rclpy()
 from delay_lqr_ros.core.config import default_config_path, load_setup  # noqa: E402
 from delay_lqr_ros.core.ground_motion import episode_ground  # noqa: E402
 from delay_lqr_ros.core.lqr import design_gain  # noqa: E402
-from delay_lqr_ros.nodes import params  # noqa: E402
+from delay_lqr_ros.nodes import parameters as params  # noqa: E402
+from delay_lqr_ros.nodes.controller_params import (  # noqa: E402
+    check_controller, CONTROLLER_SPECS, flat_weight)
+from delay_lqr_ros.nodes.delay_params import check_delay, DELAY_SPECS  # noqa: E402
+from delay_lqr_ros.nodes.plant_params import check_plant, PLANT_SPECS  # noqa: E402
+from delay_lqr_ros.nodes.recorder_params import RECORDER_SPECS  # noqa: E402
 
 SPECS = {spec.name: spec for spec in (
-    params.PLANT_SPECS + params.CONTROLLER_SPECS + params.DELAY_SPECS + params.RECORDER_SPECS)}
+    PLANT_SPECS + CONTROLLER_SPECS + DELAY_SPECS + RECORDER_SPECS)}
 
 
 @pytest.fixture(scope='module')
@@ -89,8 +94,10 @@ def test_descriptors_mark_read_only_and_dynamic_typing():
 def test_defaults_are_the_bundled_paper_yaml(setup):
     document = yaml.safe_load(default_config_path().read_text())
     sections = {
-        'plant': params.plant_defaults(setup), 'controller': params.controller_defaults(setup),
-        'delay': params.delay_defaults(setup), 'recorder': params.recorder_defaults(setup)}
+        'plant': params.defaults(PLANT_SPECS, setup),
+        'controller': params.defaults(CONTROLLER_SPECS, setup),
+        'delay': params.defaults(DELAY_SPECS, setup),
+        'recorder': params.defaults(RECORDER_SPECS, setup)}
     for node, defaults in sections.items():
         expected = {**document['/**']['ros__parameters'],
                     **document[f'/**/{node}']['ros__parameters']}
@@ -104,8 +111,8 @@ def test_defaults_are_the_bundled_paper_yaml(setup):
 
 
 def test_controller_check_designs_the_core_gain(setup):
-    values = values_of(params.controller_defaults(setup), design_delay=0.159)
-    config = params.check_controller(values)
+    values = values_of(params.defaults(CONTROLLER_SPECS, setup), design_delay=0.159)
+    config = check_controller(values)
     expected = design_gain(setup.building, setup.sample_period, setup.q, setup.r, 0.159)
     assert config.design.l == expected.l == 80
     np.testing.assert_array_equal(config.design.gain, expected.gain)
@@ -113,11 +120,11 @@ def test_controller_check_designs_the_core_gain(setup):
 
 
 def test_controller_full_matrix_weights_equal_diagonal_ones(setup):
-    defaults = params.controller_defaults(setup)
+    defaults = params.defaults(CONTROLLER_SPECS, setup)
     full = values_of(defaults, q=np.diag(defaults['q']).ravel().tolist())
     diagonal = values_of(defaults)
-    np.testing.assert_array_equal(params.check_controller(full).design.gain,
-                                  params.check_controller(diagonal).design.gain)
+    np.testing.assert_array_equal(check_controller(full).design.gain,
+                                  check_controller(diagonal).design.gain)
 
 
 @pytest.mark.parametrize('changes, reason', [
@@ -134,13 +141,13 @@ def test_controller_full_matrix_weights_equal_diagonal_ones(setup):
 ])
 def test_controller_check_refuses_with_the_reason(setup, changes, reason):
     with pytest.raises(ValueError) as error:
-        params.check_controller(values_of(params.controller_defaults(setup), **changes))
+        check_controller(values_of(params.defaults(CONTROLLER_SPECS, setup), **changes))
     assert reason in str(error.value)
 
 
 def test_plant_check_scales_the_ground_like_the_core(setup):
-    config = params.check_plant(values_of(params.plant_defaults(setup), pga_g=0.3,
-                                          duration=2.0))
+    config = check_plant(values_of(params.defaults(PLANT_SPECS, setup), pga_g=0.3,
+                                   duration=2.0))
     np.testing.assert_array_equal(
         config.ground, episode_ground(setup.record, 0.3, 2.0, setup.sample_period))
 
@@ -155,15 +162,15 @@ def test_plant_check_scales_the_ground_like_the_core(setup):
 ])
 def test_plant_check_refuses_with_the_reason(setup, changes, reason):
     with pytest.raises(ValueError) as error:
-        params.check_plant(values_of(params.plant_defaults(setup), **changes))
+        check_plant(values_of(params.defaults(PLANT_SPECS, setup), **changes))
     assert reason in str(error.value)
 
 
 def test_plant_reads_a_csv_file_with_its_units(setup, tmp_path):
     path = tmp_path / 'pulse.csv'
     path.write_text('0.0,0.0\n0.01,50.0\n0.02,-100.0\n0.03,0.0\n')
-    config = params.check_plant(values_of(
-        params.plant_defaults(setup), record=str(path), record_units='cm/s2', duration=0.04,
+    config = check_plant(values_of(
+        params.defaults(PLANT_SPECS, setup), record=str(path), record_units='cm/s2', duration=0.04,
         pga_g=0.1))
     # Peak |a| (100 cm/s^2 at 0.02 s) becomes 0.1 g; 50 cm/s^2 at 0.01 s half of it.
     assert config.ground[10] == pytest.approx(-0.1 * 9.80665)
@@ -171,16 +178,16 @@ def test_plant_reads_a_csv_file_with_its_units(setup, tmp_path):
 
 
 def test_delay_check(setup):
-    config = params.check_delay(values_of(params.delay_defaults(setup), delay=0.159))
+    config = check_delay(values_of(params.defaults(DELAY_SPECS, setup), delay=0.159))
     assert config.delay_ns == 159_000_000
     with pytest.raises(ValueError, match='delay: expected at most max_delay = 1 s, got 2 s'):
-        params.check_delay(values_of(params.delay_defaults(setup), delay=2.0))
+        check_delay(values_of(params.defaults(DELAY_SPECS, setup), delay=2.0))
 
 
 def test_flat_weight_round_trips():
     full = np.array([[2.0, 1.0], [1.0, 3.0]])
-    assert params.flat_weight(full) == [2.0, 1.0, 1.0, 3.0]
-    assert params.flat_weight(np.diag([4.0, 5.0])) == [4.0, 5.0]
+    assert flat_weight(full) == [2.0, 1.0, 1.0, 3.0]
+    assert flat_weight(np.diag([4.0, 5.0])) == [4.0, 5.0]
 
 
 @pytest.mark.parametrize('namespace', [None, '/rig1', '/lab/rig2'])

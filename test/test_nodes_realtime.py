@@ -49,7 +49,9 @@ from delay_lqr_ros.core.lqr import design_gain  # noqa: E402
 from delay_lqr_ros.core.simulation import simulate  # noqa: E402
 from delay_lqr_ros.core.stability import closed_loop_matrix  # noqa: E402
 from delay_lqr_ros.harness import Episode, node_parameters, run_episode  # noqa: E402
-from delay_lqr_ros.nodes import params  # noqa: E402
+from delay_lqr_ros.nodes import parameters as params  # noqa: E402
+from delay_lqr_ros.nodes.delay_params import check_delay, DELAY_SPECS  # noqa: E402
+from delay_lqr_ros.nodes.plant_params import check_plant, PLANT_SPECS  # noqa: E402
 from delay_lqr_ros.nodes.controller import ControllerNode  # noqa: E402
 from delay_lqr_ros.nodes.schedule import RELEASE_MARGIN, RESOLUTION_NS  # noqa: E402
 
@@ -296,8 +298,8 @@ def test_separate_processes_in_real_time_agree_with_lockstep(
 
 
 def plant_values(setup, **changes):
-    specs = {spec.name: spec for spec in params.PLANT_SPECS}
-    values = {**params.plant_defaults(setup), **changes}
+    specs = {spec.name: spec for spec in PLANT_SPECS}
+    values = {**params.defaults(PLANT_SPECS, setup), **changes}
     return {name: params.coerce(specs[name], value) for name, value in values.items()}
 
 
@@ -308,17 +310,17 @@ def plant_values(setup, **changes):
 ])
 def test_bad_real_time_parameters_are_refused_with_the_reason(setup, changes, message):
     with pytest.raises(params.ParameterError) as error:
-        params.check_plant(plant_values(setup, **changes))
+        check_plant(plant_values(setup, **changes))
     assert message in str(error.value)
 
 
 def test_the_real_time_parameters_reach_the_configurations(setup):
-    config = params.check_plant(plant_values(
+    config = check_plant(plant_values(
         setup, mode='realtime', watchdog_timeout=0.2, watchdog_action='hold'))
     assert (config.mode, config.watchdog_timeout, config.watchdog_action) == (
         'realtime', 0.2, 'hold')
-    delay = params.check_delay({**params.delay_defaults(setup), 'max_delay': 0.5,
-                                'mode': 'realtime'})
+    delay = check_delay({**params.defaults(DELAY_SPECS, setup), 'max_delay': 0.5,
+                         'mode': 'realtime'})
     # max_delay / T commands can wait in the delay node, and the margin.
     assert delay.mode == 'realtime' and delay.capacity == 250 + RELEASE_MARGIN
 

@@ -19,6 +19,7 @@ import yaml
 from .ground_motion import episode_samples
 from .lqr import weight_matrix
 from .model import ShearBuilding
+from .setup_check import check_setup
 
 
 class ConfigError(ValueError):
@@ -106,6 +107,7 @@ def load_setup(path=None):
     Returns
     -------
     Setup
+        Checked by :func:`core.setup_check.check_setup` (its cheap part).
     """
     path = pathlib.Path(path) if path is not None else default_config_path()
     try:
@@ -134,7 +136,9 @@ def load_setup(path=None):
         numbers = {key: float(params[key]) for key in
                    ('sample_period', 'pga_g', 'duration', 'design_delay', 'delay', 'force_limit')
                    if key in params}
+        setup = Setup(building=building, q=q, r=r,
+                      record=str(params.get('record', Setup.record)), **numbers)
+        check_setup(setup)
     except (TypeError, ValueError) as exc:
         raise ConfigError(f'{path}: {exc}') from exc
-    return Setup(building=building, q=q, r=r, record=str(params.get('record', Setup.record)),
-                 **numbers)
+    return setup

@@ -24,9 +24,8 @@ from . import topics
 from .executor import spin_node
 from .faults import InputGuard
 from .messages import read_state
-from .params import (
-    check_controller, CONTROLLER_SPECS, controller_defaults, DESIGN_PARAMETERS,
-    ParameterSet)
+from .controller_params import check_controller, CONTROLLER_SPECS, DESIGN_PARAMETERS
+from .parameters import ParameterSet
 from .wire import force_format, state_format
 from ..core.controller import ControlLawError, DelayCompensatedLaw
 from ..core.lqr import Design
@@ -42,9 +41,7 @@ class ControllerNode(Node):
         self._law = None
         self._pending = None
         self._guard = InputGuard(self.get_logger())
-        self._params = ParameterSet(
-            self, CONTROLLER_SPECS, controller_defaults(), check_controller,
-            self._configure)
+        self._params = ParameterSet(self, CONTROLLER_SPECS, check_controller, self._configure)
         self._state_sub = self.create_subscription(
             JointState, topics.STATE, self._on_state, topics.LOOP_QOS, raw=True)
 

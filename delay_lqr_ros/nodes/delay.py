@@ -32,7 +32,9 @@ from . import topics
 from .executor import spin_node
 from .faults import InputGuard
 from .messages import read_force
-from .params import check_delay, DELAY_SPECS, delay_defaults, ParameterSet, REALTIME
+from .common_params import REALTIME
+from .delay_params import check_delay, DELAY_SPECS
+from .parameters import ParameterSet
 from .schedule import ReleaseQueue
 from .wire import force_format
 from ..core.discretization import decompose_delay
@@ -51,8 +53,7 @@ class DelayNode(Node):
         self._last_ns = None
         self._queue = None
         self._guard = InputGuard(self.get_logger())
-        self._params = ParameterSet(
-            self, DELAY_SPECS, delay_defaults(), check_delay, self._configure)
+        self._params = ParameterSet(self, DELAY_SPECS, check_delay, self._configure)
         if self._config.mode == REALTIME:
             self._queue = ReleaseQueue(self._config.capacity)
             self._wall = Clock(clock_type=ClockType.SYSTEM_TIME)

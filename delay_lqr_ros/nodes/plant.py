@@ -49,8 +49,9 @@ from . import topics
 from .executor import spin_node
 from .faults import InputGuard, MONOTONIC
 from .messages import read_force
-from .params import (
-    check_plant, GROUND_PARAMETERS, ParameterSet, PLANT_SPECS, plant_defaults, REALTIME)
+from .common_params import REALTIME
+from .parameters import ParameterSet
+from .plant_params import check_plant, GROUND_PARAMETERS, PLANT_SPECS
 from .schedule import ForceTimeline, RESOLUTION_NS
 from .timing import period_timing, spread
 from .wire import floor_acceleration_format, force_format, ground_format, state_format
@@ -93,8 +94,7 @@ class PlantNode(Node):
         """One-line reason of an episode that failed ('startup_timeout', 'peer_timeout')."""
         self.done = Future()
         """Completed with the ``episode_end`` summary (a dict) when the episode ends."""
-        self._params = ParameterSet(
-            self, PLANT_SPECS, plant_defaults(), check_plant, self._configure)
+        self._params = ParameterSet(self, PLANT_SPECS, check_plant, self._configure)
         self._force_sub = self.create_subscription(
             JointState, topics.APPLIED_FORCE, self._on_force, topics.LOOP_QOS, raw=True)
         self._matched_since = None

@@ -39,8 +39,9 @@ from .executor import spin_node
 from .faults import InputGuard, MONOTONIC, STRICT
 from .messages import read_floor_acceleration, read_force, read_ground, read_state
 from . import wire
-from .params import check_recorder, ParameterSet, REALTIME, RECORDER_SPECS
-from .params import recorder_defaults
+from .common_params import REALTIME
+from .parameters import ParameterSet
+from .recorder_params import check_recorder, RECORDER_SPECS
 from .recording import CHANNELS, EpisodeLog, RecordingError, write_files
 from .timing import RealtimeLog
 
@@ -61,9 +62,7 @@ class RecorderNode(Node):
         self._log = None
         self._guard = InputGuard(self.get_logger())
         self._plant_end = {}
-        self._params = ParameterSet(
-            self, RECORDER_SPECS, recorder_defaults(), check_recorder,
-            self._configure)
+        self._params = ParameterSet(self, RECORDER_SPECS, check_recorder, self._configure)
         # Keep the messages for a bag only when there is somewhere to write it: they cost a
         # clock reading per message and memory for the whole episode.
         self._bag = BagRecorder() if self._params.config.output_dir else None

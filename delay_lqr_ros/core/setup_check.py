@@ -1,0 +1,217 @@
+"""One validation of a set-up, with one set of limits.
+
+:func:`check_setup` is what the parameters-file loader (:func:`core.config.load_setup`), the
+``delay-lqr`` command line and the nodes' parameter checks all call, so a set-up one of them
+takes is taken by the others.  Its cheap part checks every field against the limits below;
+its expensive parts (the scaled ground motion, the gain) run on request and are remembered
+for the fields they depend on, so a check repeated with those fields unchanged does not load
+the record or design the gain again.
+"""
+
+from dataclasses import dataclass
+import functools
+import math
+import os
+
+import numpy as np
+
+from .discretization import NS_PER_S, seconds_to_ns
+from .ground_motion import episode_ground, episode_samples, load_record
+from .lqr import check_weights, design_gain, METHODS
+from .model import ShearBuilding
+
+MIN_SAMPLE_PERIOD = 1e-6
+"""Shortest sampling period T [s]."""
+MAX_SAMPLE_PERIOD = 1.0
+"""Longest sampling period T [s]."""
+MAX_DELAY_PERIODS = 1000
+"""Longest delay (actual, designed, or the nodes' ``max_delay`` and ``max_design_delay``), in
+sample periods (2 s at T = 2 ms): a gain, margin or stability map for more is refused rather
+than attempted."""
+MAX_PGA_G = 100.0
+"""Largest peak ground acceleration [g]."""
+MAX_STORY = 1000
+"""Largest story number of an actuator."""
+
+
+class SetupError(ValueError):
+    """A set-up field out of its limits; the message names the field."""
+
+
+def check_bounds(name, value, low=None, high=None, low_open=False, high_open=False, unit=''):
+    """Raise SetupError unless ``value`` is finite and within the bounds.
+
+    Parameters
+    ----------
+    name : str
+        Field named in the message.
+    value : float
+    low, high : float or None
+        Bounds; None for none.
+    low_open, high_open : bool
+        True excludes the bound itself.
+    unit : str
+        Unit named after an open bound in the message, e.g. ``'s'``.
+    """
+    if not math.isfinite(value):
+        raise SetupError(f'{name}: expected a finite number, got {value}')
+    below = low is not None and (value <= low if low_open else value < low)
+    above = high is not None and (value >= high if high_open else value > high)
+    if not (below or above):
+        return
+    unit = f' {unit}' if unit else ''
+    if below and low_open:
+        raise SetupError(f'{name}: expected a value > {low:g}{unit}, got {value:g}')
+    raise SetupError(f'{name}: expected a value in {interval(low, high, low_open, high_open)}, '
+                     f'got {value:g}')
+
+
+def interval(low, high, low_open=False, high_open=False):
+    """Return bounds as text, e.g. ``'(0, 100]'`` or ``'[0, inf]'``."""
+    return ('(' if low_open else '[') + ('-inf' if low is None else f'{low:g}') + ', ' + (
+        'inf' if high is None else f'{high:g}') + (')' if high_open else ']')
+
+
+def check_sample_period(sample_period):
+    """Return T in whole nanoseconds; raise SetupError unless it is in the limits.
+
+    Parameters
+    ----------
+    sample_period : float
+        T [s], within [MIN_SAMPLE_PERIOD, MAX_SAMPLE_PERIOD] and a whole number of ns.
+
+    Returns
+    -------
+    int
+    """
+    check_bounds('sample_period', sample_period, MIN_SAMPLE_PERIOD, MAX_SAMPLE_PERIOD)
+    period_ns = seconds_to_ns(sample_period)
+    if abs(period_ns - sample_period * NS_PER_S) > 1e-3:
+        raise SetupError(
+            f'sample_period: expected a whole number of nanoseconds, got {sample_period!r} s')
+    return period_ns
+
+
+def check_delays(delays, sample_period, what):
+    """Raise SetupError unless every delay is >= 0 and at most MAX_DELAY_PERIODS periods.
+
+    Parameters
+    ----------
+    delays : sequence of float
+        Delays [s].
+    sample_period : float
+        T [s].
+    what : str
+        The field (or option) named in the message.
+    """
+    for delay in delays:
+        if not (math.isfinite(delay) and delay >= 0.0):
+            raise SetupError(f'{what}: expected a finite number of seconds >= 0, got {delay}')
+    longest = MAX_DELAY_PERIODS * sample_period
+    largest = max(delays, default=0.0)
+    if largest > longest * (1 + 1e-12):
+        raise SetupError(f'{what}: expected delays up to {MAX_DELAY_PERIODS} sample periods '
+                         f'({longest:g} s at T = {sample_period:g} s), got {largest:g} s')
+
+
+@dataclass(frozen=True)
+class CheckedSetup:
+    """What checking a set-up found.
+
+    Attributes
+    ----------
+    period_ns : int
+        T [ns].
+    n_samples : int
+        Samples N of the episode.
+    ground : ndarray, shape (N + 1,), or None
+        Ground acceleration [m/s^2] at kT (read-only), when asked for.
+    design : lqr.Design or None
+        The gain for the design delay, when a method was given.
+    """
+
+    period_ns: int
+    n_samples: int
+    ground: np.ndarray = None
+    design: object = None
+
+
+def check_setup(setup, record_units=None, *, ground=False, method=None):
+    """Validate a set-up; optionally load its ground motion and design its gain.
+
+    Parameters
+    ----------
+    setup : core.config.Setup
+        Its ``q`` and ``r`` may be None (not checked then: a node that needs no gain).
+    record_units : str or None
+        Units of a .csv record (see ground_motion.load_record); None from its header.
+    ground : bool
+        Load and scale the record (remembered for record, its file's size and modification
+        time, units, pga_g, duration and T).
+    method : {'predictor', 'dare'} or None
+        Design the gain this way (remembered for building, T, Q, R and design delay).
+
+    Returns
+    -------
+    CheckedSetup
+
+    Raises
+    ------
+    ValueError
+        SetupError, or the core's own error (model, weights, ground motion), naming the
+        field with the expected and the actual value.
+    """
+    if not isinstance(setup.building, ShearBuilding):
+        raise SetupError(f'building: expected a ShearBuilding, got {setup.building!r}')
+    for story in setup.building.actuator_stories:
+        check_bounds('actuator_stories', story, 1, MAX_STORY)
+    period_ns = check_sample_period(setup.sample_period)
+    period = setup.sample_period
+    if setup.q is not None or setup.r is not None:
+        check_weights(setup.q, setup.r, 2 * setup.building.n, setup.building.r)
+    check_delays([setup.design_delay], period, 'design_delay')
+    check_delays([setup.delay], period, 'delay')
+    if not isinstance(setup.record, str) or not setup.record:
+        raise SetupError(
+            f'record: expected a bundled record name or a file path, got {setup.record!r}')
+    check_bounds('pga_g', setup.pga_g, 0.0, MAX_PGA_G, low_open=True, unit='g')
+    check_bounds('duration', setup.duration, 0.0, low_open=True, unit='s')
+    n_samples = episode_samples(setup.duration, period)
+    check_bounds('force_limit', setup.force_limit, 0.0)
+    if method is not None and method not in METHODS:
+        raise SetupError(f'gain_method: expected one of {METHODS}, got {method!r}')
+    motion = design = None
+    if ground:
+        motion = _ground(setup.record, _file_stamp(setup.record), record_units, setup.pga_g,
+                         setup.duration, period)
+    if method is not None:
+        q, r = np.asarray(setup.q, float), np.asarray(setup.r, float)
+        design = _design(setup.building, period, q.tobytes(), r.tobytes(),
+                         setup.design_delay, method)
+    return CheckedSetup(period_ns, n_samples, motion, design)
+
+
+def _file_stamp(record):
+    """Return (size, modification time) of a record file, None for a bundled name."""
+    try:
+        stat = os.stat(record)
+    except (OSError, ValueError):
+        return None
+    return stat.st_size, stat.st_mtime_ns
+
+
+@functools.lru_cache(maxsize=4)
+def _ground(record, stamp, units, pga_g, duration, sample_period):
+    motion = episode_ground(load_record(record, units), pga_g, duration, sample_period)
+    motion.flags.writeable = False
+    return motion
+
+
+@functools.lru_cache(maxsize=4)
+def _design(building, sample_period, q_bytes, r_bytes, design_delay, method):
+    n_state, n_input = 2 * building.n, building.r
+    q = np.frombuffer(q_bytes).reshape(n_state, n_state)
+    r = np.frombuffer(r_bytes).reshape(n_input, n_input)
+    design = design_gain(building, sample_period, q, r, design_delay, method)
+    design.gain.flags.writeable = False
+    return design

@@ -1,0 +1,83 @@
+"""Parameters of the controller: specs, configuration and check."""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .common_params import (
+    building_of, check_common, check_longest, Common, COMMON_SPECS, longest_delay, LONGEST_NOTE)
+from .parameters import BOOL, DOUBLE, DOUBLE_ARRAY, FromSetup, READ_ONLY, Spec, STRING
+from ..core.blas import blas_single_threaded
+from ..core.discretization import decompose_delay
+from ..core.lqr import Design, METHODS, weight_matrix
+from ..core.setup_check import MAX_DELAY_PERIODS
+
+
+def flat_weight(matrix):
+    """Return a weight matrix as the parameter list: its diagonal, or all entries row-major."""
+    matrix = np.asarray(matrix, dtype=float)
+    if np.array_equal(matrix, np.diag(np.diag(matrix))):
+        return np.diag(matrix).tolist()
+    return matrix.ravel().tolist()
+
+
+CONTROLLER_SPECS = COMMON_SPECS + (
+    Spec('q', DOUBLE_ARRAY, FromSetup(lambda s: flat_weight(s.q)),
+         'State weight Q: 2n diagonal entries, or the (2n)^2 entries of the full matrix '
+         'row-major', constraints='symmetric positive semidefinite'),
+    Spec('r', DOUBLE_ARRAY, FromSetup(lambda s: flat_weight(s.r)),
+         'Input weight R: r diagonal entries, or the r^2 entries of the full matrix row-major',
+         constraints='symmetric positive definite'),
+    Spec('design_delay', DOUBLE, FromSetup(lambda s: float(s.design_delay)),
+         'Delay [s] the controller compensates', low=0.0, constraints='<= max_design_delay'),
+    Spec('max_design_delay', DOUBLE,
+         FromSetup(lambda s: longest_delay(s.design_delay, s.sample_period),
+                   LONGEST_NOTE.format('design_delay')),
+         'Longest design delay [s] (sizes the command history)', READ_ONLY, low=0.0,
+         constraints=f'<= {MAX_DELAY_PERIODS} sample periods'),
+    Spec('gain_method', STRING, METHODS[0], "How the gain is computed: 'predictor' (fast) or "
+         "'dare' (augmented Riccati equation); both give the same gain", choices=METHODS),
+    Spec('enabled', BOOL, True, 'false: command zero force (the uncontrolled building)'),
+)
+DESIGN_PARAMETERS = ('q', 'r', 'design_delay', 'gain_method')
+"""What the gain depends on besides the building and T."""
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """What the controller runs with."""
+
+    common: Common
+    design: Design
+    capacity: int
+    enabled: bool
+
+
+def check_controller(values):
+    """Validate the controller parameters and design the gain.
+
+    The gain is designed again only when the building, T or one of
+    :data:`DESIGN_PARAMETERS` changed (see core.setup_check.check_setup).
+
+    Parameters
+    ----------
+    values : dict
+        Converted values of :data:`CONTROLLER_SPECS`.
+
+    Returns
+    -------
+    ControllerConfig
+        With the lqr.Design for the design delay and the number of past
+        commands to keep (enough for ``max_design_delay``).
+    """
+    delay = check_longest(values, 'design_delay', 'max_design_delay')
+    building = building_of(values)
+    q = weight_matrix('q', values['q'], 2 * building.n)
+    r = weight_matrix('r', values['r'], building.r)
+    # On OpenBLAS's threads, a design leaves a worker spinning for about 0.1 s, on a core the
+    # loop needs (a gain retuned mid-episode, or the episode that starts right after).
+    with blas_single_threaded():
+        common, checked = check_common(values, method=values['gain_method'], q=q, r=r,
+                                       design_delay=delay)
+    capacity, _ = decompose_delay(values['max_design_delay'], common.sample_period)
+    return ControllerConfig(common, checked.design, capacity, values['enabled'])

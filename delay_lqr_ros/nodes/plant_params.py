@@ -1,0 +1,96 @@
+"""Parameters of the plant: specs, configuration and check."""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .common_params import check_common, Common, COMMON_SPECS, MODE_SPEC
+from .parameters import (
+    BEFORE_EPISODE, BOOL, DOUBLE, FromSetup, READ_ONLY, Spec, STRING)
+from .schedule import WATCHDOG_ACTIONS
+from ..core.ground_motion import bundled_records
+from ..core.setup_check import MAX_PGA_G
+
+DEFAULT_CLOCK_PERIOD = 0.01
+"""Default of ``clock_period`` [s of sim time]: /clock at 100 Hz of sim time."""
+
+PLANT_SPECS = COMMON_SPECS + (MODE_SPEC,) + (
+    Spec('record', STRING, FromSetup(lambda s: str(s.record)),
+         'Ground motion: a bundled record name ({}) or a .AT2 / .csv file path'.format(
+             ', '.join(bundled_records())), BEFORE_EPISODE),
+    Spec('record_units', STRING, '', "Acceleration units of a .csv record: 'g', 'm/s2', "
+         "'cm/s2'; '' = from the file header", BEFORE_EPISODE),
+    Spec('pga_g', DOUBLE, FromSetup(lambda s: float(s.pga_g)),
+         'Peak ground acceleration over the episode [g]', BEFORE_EPISODE, low=0.0,
+         high=MAX_PGA_G, low_open=True, unit='g'),
+    Spec('duration', DOUBLE, FromSetup(lambda s: float(s.duration)), 'Episode length [s]',
+         BEFORE_EPISODE, low=0.0, low_open=True, unit='s',
+         constraints='a multiple of sample_period'),
+    Spec('force_limit', DOUBLE, FromSetup(lambda s: float(s.force_limit)),
+         'Actuator force limit [N] applied to the force reaching the structure; 0 = none',
+         low=0.0),
+    Spec('clock_period', DOUBLE, DEFAULT_CLOCK_PERIOD,
+         'Lockstep: sim time [s] between two /clock messages (ROS time of the nodes steps by '
+         'it; the loop itself follows the stamps); 0 = every sample', low=0.0, high=60.0),
+    Spec('wait_for_recorder', BOOL, False, 'Start the episode only once a recorder subscribes',
+         READ_ONLY),
+    Spec('startup_delay', DOUBLE, 0.5, 'Wall-clock wait [s] after all peers are matched '
+         'before the first sample is published', READ_ONLY, low=0.0, high=60.0),
+    Spec('startup_timeout', DOUBLE, 30.0, 'Wall-clock wait [s] for the peers before the '
+         "episode ends with reason 'startup_timeout'; 0 = wait forever", low=0.0,
+         high=86400.0),
+    Spec('peer_timeout', DOUBLE, 5.0, 'Lockstep: wall-clock wait [s] for the force answering '
+         "a state before the episode ends with reason 'peer_timeout'; 0 = wait forever",
+         low=0.0, high=86400.0),
+    Spec('watchdog_timeout', DOUBLE, 0.05, 'Real-time mode: wall time [s] without an arriving '
+         'force after which the plant applies watchdog_action', low=0.0, high=60.0,
+         low_open=True, unit='s'),
+    Spec('watchdog_action', STRING, WATCHDOG_ACTIONS[0], 'Real-time mode: safe force while '
+         "no force arrives: 'zero' or 'hold' (the last force that arrived)",
+         choices=WATCHDOG_ACTIONS),
+)
+GROUND_PARAMETERS = tuple(spec.name for spec in PLANT_SPECS if spec.change == BEFORE_EPISODE)
+"""What the ground motion depends on besides T; locked once the episode starts."""
+
+
+@dataclass(frozen=True)
+class PlantConfig:
+    """What the plant runs with."""
+
+    common: Common
+    ground: np.ndarray
+    force_limit: float
+    clock_period: float
+    wait_for_recorder: bool
+    startup_delay: float
+    startup_timeout: float
+    peer_timeout: float
+    mode: str
+    watchdog_timeout: float
+    watchdog_action: str
+
+
+def check_plant(values):
+    """Validate the plant parameters; load and scale the ground motion.
+
+    The record is loaded again only when record, its file, record_units, pga_g, duration or
+    sample_period changed (see core.setup_check.check_setup).
+
+    Parameters
+    ----------
+    values : dict
+        Converted values of :data:`PLANT_SPECS`.
+
+    Returns
+    -------
+    PlantConfig
+        With the ground acceleration (N + 1,) [m/s^2] at kT (read-only).
+    """
+    common, checked = check_common(
+        values, values['record_units'] or None, ground=True, record=values['record'],
+        pga_g=values['pga_g'], duration=values['duration'],
+        force_limit=values['force_limit'])
+    return PlantConfig(common, checked.ground, values['force_limit'], values['clock_period'],
+                       values['wait_for_recorder'], values['startup_delay'],
+                       values['startup_timeout'], values['peer_timeout'], values['mode'],
+                       values['watchdog_timeout'], values['watchdog_action'])
