@@ -134,3 +134,20 @@ def test_requests_too_large_or_degenerate_are_refused_in_one_line(capsys, argv, 
     assert exit_code(argv) == 2
     err = capsys.readouterr().err
     assert message in err and len(err.splitlines()) == 1, err
+
+
+@pytest.mark.parametrize('edit, message', [
+    (('sample_period: 0.002 ', 'sample_period: 0.0020000005 '),
+     'sample_period: expected a whole number of nanoseconds, got 0.0020000005 s'),
+    (('pga_g: 0.12 ', 'pga_g: 250.0 '), 'pga_g: expected a value in (0, 100], got 250'),
+    (('    delay: 0.0 ', '    delay: 2.5 '), 'delay: expected delays up to 1000 sample periods'),
+])
+def test_a_config_the_nodes_would_refuse_is_refused_naming_the_field(capsys, tmp_path, edit,
+                                                                     message):
+    text = default_config_path().read_text()
+    assert edit[0] in text
+    path = tmp_path / 'edited.yaml'
+    path.write_text(text.replace(edit[0], edit[1]))
+    assert exit_code(['gain', '--config', str(path)]) == 2
+    err = capsys.readouterr().err
+    assert message in err and 'edited.yaml' in err, err

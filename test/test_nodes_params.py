@@ -218,3 +218,45 @@ def test_an_edited_paper_yaml_applies_to_the_nodes_in_any_namespace(tmp_path, na
         context.try_shutdown()
     setup = load_setup(path)
     assert (setup.design_delay, setup.delay) == (0.04, 0.03)
+
+
+def test_doubles_stay_doubles_and_a_refusal_keeps_the_described_type(ros_context):
+    """An integer for a double is stored, described and dumped as a double (issue 12, 11)."""
+    from rcl_interfaces.msg import ParameterType
+    from rclpy.parameter import Parameter
+
+    from delay_lqr_ros.nodes.controller import ControllerNode
+    from delay_lqr_ros.nodes.delay import DelayNode
+
+    double, array = Parameter.Type.DOUBLE, Parameter.Type.DOUBLE_ARRAY
+    delay = DelayNode(context=ros_context, namespace='/doubles', parameter_overrides=[
+        Parameter('max_delay', value=2), Parameter('delay', value=1)])
+    controller = ControllerNode(context=ros_context, namespace='/doubles')
+    try:
+        for name, value in (('max_delay', 2.0), ('delay', 1.0)):
+            declared = delay.get_parameter(name)
+            assert declared.type_ == double and declared.value == value, name
+            assert isinstance(declared.value, float), name
+            assert delay.describe_parameter(name).type == ParameterType.PARAMETER_DOUBLE, name
+        assert delay.describe_parameter('max_delay').read_only
+        [result] = delay.set_parameters([Parameter('delay', value=0)])
+        assert result.successful, result.reason
+        assert delay.get_parameter('delay').type_ == double
+        assert delay._params.config.delay == 0.0
+        [result] = delay.set_parameters([Parameter('delay', value='abc')])
+        assert not result.successful and result.reason.startswith('delay: expected a number')
+        assert delay.describe_parameter('delay').type == ParameterType.PARAMETER_DOUBLE
+        assert delay.get_parameter('delay').value == 0.0
+
+        [result] = controller.set_parameters([Parameter('q', value=[100000, 10000, 1000, 1, 1,
+                                                                    1])])
+        assert result.successful, result.reason
+        stored = controller.get_parameter('q')
+        assert stored.type_ == array and all(isinstance(v, float) for v in stored.value)
+        [result] = controller.set_parameters([Parameter('q', value=[True] * 6)])
+        assert not result.successful
+        assert (controller.describe_parameter('q').type
+                == ParameterType.PARAMETER_DOUBLE_ARRAY)
+    finally:
+        delay.destroy_node()
+        controller.destroy_node()

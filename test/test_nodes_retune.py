@@ -193,7 +193,8 @@ REFUSED = [
     ('controller', 'r', [0.0], 'R: must be positive definite'),
     ('controller', 'r', [-1e-10], 'R: must be positive definite'),
     ('controller', 'design_delay', -0.1, 'design_delay out of range'),
-    ('controller', 'design_delay', -1, 'design_delay: expected a value in [0, inf], got -1'),
+    # An integer is taken as the double it stands for, so the descriptor's range refuses it.
+    ('controller', 'design_delay', -1, 'design_delay out of range'),
     ('controller', 'design_delay', 1.5, 'design_delay: expected at most max_design_delay = 1 s'),
     ('controller', 'design_delay', 'abc', 'design_delay: expected a number, got a string'),
     ('controller', 'gain_method', 'lmi', "gain_method: expected one of ('predictor', 'dare')"),

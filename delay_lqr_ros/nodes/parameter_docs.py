@@ -96,7 +96,7 @@ def reference(setup=None):
     return '\n'.join(lines) + '\n'
 
 
-def main(argv=None):
+def write(argv=None):
     """Write the reference to the file given (default: docs/parameters.md); return 0."""
     argv = sys.argv[1:] if argv is None else argv
     path = pathlib.Path(argv[0]) if argv else DOCS_PATH
@@ -107,4 +107,4 @@ def main(argv=None):
 
 
 if __name__ == '__main__':
-    sys.exit(main())
+    sys.exit(write())

@@ -1,0 +1,88 @@
+"""One validation of a set-up: limits, field-naming reasons, and the remembered expensive parts."""
+
+import numpy as np
+import pytest
+
+from delay_lqr_ros.core.config import ConfigError, default_config_path, load_setup
+from delay_lqr_ros.core.ground_motion import episode_ground
+from delay_lqr_ros.core.lqr import design_gain
+from delay_lqr_ros.core.setup_check import check_setup, MAX_DELAY_PERIODS, SetupError
+
+
+@pytest.fixture(scope='module')
+def setup():
+    return load_setup()
+
+
+def test_the_paper_set_up_passes(setup):
+    checked = check_setup(setup)
+    assert checked.period_ns == 2_000_000 and checked.n_samples == 4000
+    assert checked.ground is None and checked.design is None
+
+
+@pytest.mark.parametrize('changes, reason', [
+    ({'sample_period': 0.0020000005}, 'sample_period: expected a whole number of nanoseconds'),
+    ({'sample_period': 2.0}, 'sample_period: expected a value in [1e-06, 1], got 2'),
+    ({'sample_period': 0.0}, 'sample_period: expected a value in [1e-06, 1], got 0'),
+    ({'delay': 2.002}, 'delay: expected delays up to 1000 sample periods (2 s at T = 0.002 s), '
+                       'got 2.002 s'),
+    ({'design_delay': -0.1}, 'design_delay: expected a finite number of seconds >= 0, got -0.1'),
+    ({'pga_g': 0.0}, 'pga_g: expected a value > 0 g, got 0'),
+    ({'pga_g': 150.0}, 'pga_g: expected a value in (0, 100], got 150'),
+    ({'duration': -1.0}, 'duration: expected a value > 0 s, got -1'),
+    ({'duration': 0.003}, 'expected a multiple of the sample period'),
+    ({'force_limit': -5.0}, 'force_limit: expected a value in [0, inf], got -5'),
+    ({'force_limit': np.inf}, 'force_limit: expected a finite number, got inf'),
+    ({'record': ''}, "record: expected a bundled record name or a file path, got ''"),
+    ({'r': np.zeros((1, 1))}, 'R: must be positive definite'),
+])
+def test_a_field_out_of_its_limits_is_named_with_expected_and_actual(setup, changes, reason):
+    with pytest.raises(ValueError) as error:
+        check_setup(setup.with_changes(**changes))
+    assert reason in str(error.value)
+
+
+def test_the_longest_delay_is_exactly_the_limit(setup):
+    longest = MAX_DELAY_PERIODS * setup.sample_period
+    check_setup(setup.with_changes(delay=longest, design_delay=longest))
+
+
+def test_the_ground_and_gain_are_those_of_the_core_and_remembered(setup, tmp_path):
+    changed = setup.with_changes(pga_g=0.3, duration=1.0, design_delay=0.159)
+    first = check_setup(changed, ground=True, method='predictor')
+    np.testing.assert_array_equal(
+        first.ground, episode_ground(setup.record, 0.3, 1.0, setup.sample_period))
+    expected = design_gain(setup.building, setup.sample_period, setup.q, setup.r, 0.159)
+    assert first.design.l == expected.l == 80
+    np.testing.assert_array_equal(first.design.gain, expected.gain)
+    # The same fields: nothing is loaded or designed again (the very same objects).
+    again = check_setup(changed.with_changes(force_limit=10.0), ground=True, method='predictor')
+    assert again.ground is first.ground and again.design is first.design
+    assert not again.ground.flags.writeable and not again.design.gain.flags.writeable
+    # A field the gain depends on changes the gain, not the ground.
+    retuned = check_setup(changed.with_changes(design_delay=0.1), ground=True,
+                          method='predictor')
+    assert retuned.ground is first.ground and retuned.design.l == 50
+
+
+def test_a_record_file_rewritten_in_place_is_read_again(setup, tmp_path):
+    path = tmp_path / 'pulse.csv'
+    path.write_text('0.0,0.0\n0.01,1.0\n0.02,0.0\n')
+    changed = setup.with_changes(record=str(path), duration=0.02, pga_g=0.1)
+    first = check_setup(changed, 'g', ground=True).ground
+    path.write_text('0.0,0.0\n0.01,-1.0\n0.02,0.0\n0.03,0.0\n')
+    second = check_setup(changed, 'g', ground=True).ground
+    assert first[5] == pytest.approx(0.1 * 9.80665) and second[5] == pytest.approx(-0.1 * 9.80665)
+
+
+def test_load_setup_checks_the_limits(tmp_path):
+    text = default_config_path().read_text().replace('pga_g: 0.12', 'pga_g: 250.0')
+    path = tmp_path / 'strong.yaml'
+    path.write_text(text)
+    with pytest.raises(ConfigError, match=r'strong.yaml: pga_g: expected a value in \(0, 100\]'):
+        load_setup(path)
+
+
+def test_an_unknown_gain_method_is_named(setup):
+    with pytest.raises(SetupError, match='gain_method: expected one of'):
+        check_setup(setup, method='lmi')

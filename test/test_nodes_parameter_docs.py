@@ -1,0 +1,29 @@
+"""The committed parameter reference is the one the specs generate."""
+
+import pathlib
+
+from conftest import require_rclpy
+
+require_rclpy()
+
+from delay_lqr_ros.nodes import parameter_docs  # noqa: E402
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+
+
+def test_docs_parameters_md_is_generated_from_the_specs():
+    committed = (ROOT / parameter_docs.DOCS_PATH).read_text()
+    assert committed == parameter_docs.reference(), (
+        'docs/parameters.md is out of date: regenerate it with '
+        '`python -m delay_lqr_ros.nodes.parameter_docs` from the repository root')
+
+
+def test_the_reference_lists_every_parameter_of_every_node():
+    text = parameter_docs.reference()
+    for node, specs in parameter_docs.NODES:
+        assert f'## {node}\n' in text
+        for spec in specs:
+            assert f'| `{spec.name}` |' in text, (node, spec.name)
+    # A default from the set-up is shown with the value paper.yaml gives it.
+    assert "| `record` | string | `'elcentro_1940_ns'` (*set-up*) |" in text
+    assert '| `pga_g` | double | `0.12` (*set-up*) | (0, 100] | until the episode starts |' in text
