@@ -8,7 +8,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 PAGES = [ROOT / 'README.md'] + sorted((ROOT / 'docs').glob('*.md'))
 # Written on other branches; drop this once both pages are in the repository.
-NOT_YET_WRITTEN = {'docs/parameters.md', 'docs/reproducing.md'}
+NOT_YET_WRITTEN = {'docs/reproducing.md'}
 
 FENCE = re.compile(r'^(```|~~~).*?^\1', re.MULTILINE | re.DOTALL)
 CODE_SPAN = re.compile(r'`[^`\n]*`')
