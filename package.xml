@@ -23,6 +23,10 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
   <exec_depend>python3-threadpoolctl</exec_depend>
+  <!-- The recorder's bag writer needs the Python package rosbags (install_requires in
+       setup.py). It has no rosdep key every distro resolves: a distro user installs it with
+       `pip install rosbags`; without it the recorder writes summary.json and histories.csv
+       and logs why there is no bag. -->
 
   <test_depend>ament_flake8</test_depend>
   <test_depend>python3-pytest</test_depend>

@@ -33,12 +33,13 @@ setup(
     ],
     # rclpy and the message packages are ROS dependencies (package.xml): a ROS distro provides
     # them, and pip users get them from the PyPI wheels through the 'kilted' or 'jazzy' extra.
-    install_requires=['numpy', 'scipy', 'PyYAML', 'matplotlib', 'tqdm', 'threadpoolctl', 'mcap'],
+    install_requires=['numpy', 'scipy', 'PyYAML', 'matplotlib', 'tqdm', 'threadpoolctl',
+                      'rosbags>=0.11'],
     extras_require={
         'kilted': ros_wheels('kilted'),
         'jazzy': ros_wheels('jazzy'),
         'test': ['pytest', 'flake8', 'flake8-quotes', 'flake8-docstrings', 'hypothesis',
-                 'mcap-ros2-support', 'rosbags'],
+                 'mcap', 'mcap-ros2-support'],
     },
     zip_safe=False,
     entry_points={
@@ -47,7 +48,7 @@ setup(
             'plant = delay_lqr_ros.nodes.plant:main',
             'controller = delay_lqr_ros.nodes.controller:main',
             'delay = delay_lqr_ros.nodes.delay:main',
-            'recorder = delay_lqr_ros.nodes.recorder:main',
+            'recorder = delay_lqr_ros.nodes.recorder.node:main',
         ],
     },
 )

@@ -28,8 +28,8 @@ from .nodes.faults import PeerTimeoutError
 from .nodes.params import controller_defaults, delay_defaults, LOCKSTEP, plant_defaults
 from .nodes.params import REALTIME, recorder_defaults
 from .nodes.plant import PlantNode
-from .nodes.recorder import RecorderNode
-from .nodes.recording import EpisodeResult
+from .nodes.recorder.log import EpisodeResult
+from .nodes.recorder.node import RecorderNode
 
 __all__ = ['Episode', 'EpisodeResult', 'node_parameters', 'PeerTimeoutError', 'run_episode']
 

@@ -27,7 +27,7 @@ from delay_lqr_ros.nodes import params  # noqa: E402
 from delay_lqr_ros.nodes.controller import ControllerNode  # noqa: E402
 from delay_lqr_ros.nodes.delay import DelayNode  # noqa: E402
 from delay_lqr_ros.nodes.plant import PlantNode  # noqa: E402
-from delay_lqr_ros.nodes.recorder import RecorderNode  # noqa: E402
+from delay_lqr_ros.nodes.recorder.node import RecorderNode  # noqa: E402
 
 T = 0.002
 SETTINGS = settings(max_examples=80, deadline=None,

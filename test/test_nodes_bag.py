@@ -1,10 +1,13 @@
 """The recorder's ROS 2 bag (MCAP) holds every message it received, readable without our code.
 
 The bag is read back with the mcap reader and the mcap_ros2 decoder (which builds its CDR
-decoder from the schema text in the file, so it fails if a definition is incomplete) and with
-rclpy.serialization.deserialize_message, and compared with the recorder's histories.
+decoder from the schema text in the file, so it fails if a definition is incomplete), with
+rosbags' reader and with rclpy.serialization.deserialize_message, and compared with the
+recorder's histories; the type hashes with those of the installed message packages.
 """
 
+import importlib.util
+import json
 import pathlib
 import sys
 
@@ -24,10 +27,9 @@ from sensor_msgs.msg import Imu, JointState  # noqa: E402
 
 from delay_lqr_ros.harness import run_episode  # noqa: E402
 from delay_lqr_ros.nodes import topics  # noqa: E402
-from delay_lqr_ros.nodes.bag import BagError, BagRecorder, DELIMITER  # noqa: E402
-from delay_lqr_ros.nodes.bag import message_definition  # noqa: E402
-from delay_lqr_ros.nodes.bag import offered_qos_profiles, type_name  # noqa: E402
-from delay_lqr_ros.nodes.recording import BAG_DIR, SUMMARY_FILE, write_files  # noqa: E402
+from delay_lqr_ros.nodes.recorder import bag as bag_module  # noqa: E402
+from delay_lqr_ros.nodes.recorder.bag import BagError, BagRecorder, type_name  # noqa: E402
+from delay_lqr_ros.nodes.recorder.files import BAG_DIR, SUMMARY_FILE, write_files  # noqa: E402
 
 T_NS = 2_000_000
 DELAY_NS = 10_000_000
@@ -36,6 +38,8 @@ LOOP_TOPICS = ('state', 'floor_acceleration', 'ground_acceleration', 'actuator_c
                'applied_force')
 # rmw enum values (rmw/types.h): KEEP_LAST = 1, RELIABLE = 1, TRANSIENT_LOCAL = 1, VOLATILE = 2.
 KEEP_LAST, RELIABLE, TRANSIENT_LOCAL, VOLATILE = 1, 1, 1, 2
+MCAP_FILE = f'{BAG_DIR}.mcap'
+DELIMITER = '=' * 80 + '\n'
 
 
 @pytest.fixture(scope='module')
@@ -63,7 +67,7 @@ def read_bag(path):
 def test_the_bag_has_every_message_the_recorder_received(episode):
     result, out = episode
     assert result.samples == SAMPLES
-    summary, header, messages = read_bag(out / BAG_DIR / f'{BAG_DIR}_0.mcap')
+    summary, header, messages = read_bag(out / BAG_DIR / MCAP_FILE)
     assert header.profile == 'ros2'
     counts = {channel.topic.rsplit('/', 1)[1]: summary.statistics.channel_message_counts[id_]
               for id_, channel in summary.channels.items()}
@@ -79,7 +83,7 @@ def test_the_bag_has_every_message_the_recorder_received(episode):
 
 def test_decoded_messages_equal_the_histories(episode):
     result, out = episode
-    _, _, messages = read_bag(out / BAG_DIR / f'{BAG_DIR}_0.mcap')
+    _, _, messages = read_bag(out / BAG_DIR / MCAP_FILE)
     k = 100
     _, _, message, state = messages['state'][k]
     assert state.header.stamp.sec * 10**9 + state.header.stamp.nanosec == k * T_NS
@@ -95,28 +99,59 @@ def test_decoded_messages_equal_the_histories(episode):
     assert '"samples": 200' in messages['episode_end'][0][3].data
 
 
-def test_publish_time_is_the_stamp_and_log_time_the_arrival(episode):
+def test_messages_keep_their_stamps_and_log_time_is_the_arrival(episode):
     _, out = episode
-    _, _, messages = read_bag(out / BAG_DIR / f'{BAG_DIR}_0.mcap')
+    _, _, messages = read_bag(out / BAG_DIR / MCAP_FILE)
     samples = np.arange(SAMPLES) * T_NS
     for topic in LOOP_TOPICS:
-        publish = np.array([m.publish_time for _, _, m, _ in messages[topic]])
+        stamps = np.array([d.header.stamp.sec * 10**9 + d.header.stamp.nanosec
+                           for _, _, _, d in messages[topic]])
         # The delay node stamps a force with the time it reaches the structure.
         np.testing.assert_array_equal(
-            publish, samples + (DELAY_NS if topic == 'applied_force' else 0), err_msg=topic)
+            stamps, samples + (DELAY_NS if topic == 'applied_force' else 0), err_msg=topic)
         log = np.array([m.log_time for _, _, m, _ in messages[topic]])
         assert np.all(np.diff(log) >= 0), topic
-    end = messages['episode_end'][0][2]
-    assert end.publish_time == end.log_time
+        # rosbags' writer gives the arrival as both times.
+        assert [m.publish_time for _, _, m, _ in messages[topic]] == log.tolist()
+
+
+def test_the_bag_is_written_while_the_episode_runs(monkeypatch, tmp_path):
+    batches = []
+    flush = BagRecorder.flush
+
+    def spy(bag):
+        batches.append(len(bag._pending))
+        flush(bag)
+    monkeypatch.setattr(bag_module, 'WRITE_EVERY', 64)
+    monkeypatch.setattr(BagRecorder, 'flush', spy)
+    samples = 100
+    result = run_episode(duration=samples * T_NS / 1e9, output_dir=str(tmp_path))
+    assert result.samples == samples
+    # 5 messages a sample and the episode end: full batches while they come, the rest at close.
+    messages = 5 * samples + 1
+    assert max(batches) == 64 and batches.count(64) == messages // 64
+    assert sum(batches) == messages
+    summary, _, _ = read_bag(tmp_path / BAG_DIR / MCAP_FILE)
+    assert summary.statistics.message_count == messages
+
+
+def installed_type_hash(name):
+    """Return the RIHS01 hash of 'package/msg/Type' from the installed package's .json file."""
+    package, _, type_ = name.split('/')
+    module = pathlib.Path(importlib.util.find_spec(package).origin).resolve()
+    path = next(prefix / 'share' / package / 'msg' / f'{type_}.json' for prefix in module.parents
+                if (prefix / 'share' / package / 'msg').is_dir())
+    hashes = json.loads(path.read_text())['type_hashes']
+    return next(entry['hash_string'] for entry in hashes if entry['type_name'] == name)
 
 
 def test_metadata_yaml_describes_the_mcap_file(episode):
     _, out = episode
-    summary, _, _ = read_bag(out / BAG_DIR / f'{BAG_DIR}_0.mcap')
+    summary, _, _ = read_bag(out / BAG_DIR / MCAP_FILE)
     info = yaml.safe_load((out / BAG_DIR / 'metadata.yaml').read_text())[
         'rosbag2_bagfile_information']
     assert (info['version'], info['storage_identifier']) == (8, 'mcap')
-    assert info['relative_file_paths'] == [f'{BAG_DIR}_0.mcap']
+    assert info['relative_file_paths'] == [MCAP_FILE]
     stats = summary.statistics
     assert info['message_count'] == stats.message_count == 5 * SAMPLES + 1
     assert info['starting_time']['nanoseconds_since_epoch'] == stats.message_start_time
@@ -127,9 +162,8 @@ def test_metadata_yaml_describes_the_mcap_file(episode):
         topic = by_name[channel.topic]
         assert topic['message_count'] == stats.channel_message_counts[id_]
         assert topic['topic_metadata']['type'] == summary.schemas[channel.schema_id].name
-        assert topic['topic_metadata']['type_description_hash'].startswith('RIHS01_')
-        assert topic['topic_metadata']['type_description_hash'] == channel.metadata[
-            'topic_type_hash']
+        assert topic['topic_metadata']['type_description_hash'] == installed_type_hash(
+            topic['topic_metadata']['type'])
         qos = yaml.safe_load(topic['topic_metadata']['offered_qos_profiles'])
         assert qos == yaml.safe_load(channel.metadata['offered_qos_profiles'])
         latched = channel.topic.endswith('/episode_end')
@@ -160,13 +194,14 @@ def test_rosbags_reads_the_bag_directory_with_its_own_definitions(episode):
     np.testing.assert_array_equal(states[100].velocity, result.drift_velocity[100])
 
 
-def test_an_imu_definition_has_every_type_it_uses():
-    definition = message_definition('sensor_msgs/msg/Imu')
-    sections = definition.split('\n' + DELIMITER)
-    # Dependencies in rosbag2's order: sorted per level, depth first, each once.
-    assert [s.split('\n', 1)[0] for s in sections[1:]] == [
-        'MSG: geometry_msgs/Quaternion', 'MSG: geometry_msgs/Vector3', 'MSG: std_msgs/Header',
-        'MSG: builtin_interfaces/Time']
+def test_the_imu_definition_has_every_type_it_uses(episode):
+    _, out = episode
+    summary, _, _ = read_bag(out / BAG_DIR / MCAP_FILE)
+    (schema,) = [s for s in summary.schemas.values() if s.name == 'sensor_msgs/msg/Imu']
+    sections = schema.data.decode().split(DELIMITER)
+    assert sorted(s.split('\n', 1)[0] for s in sections[1:]) == [
+        'MSG: builtin_interfaces/Time', 'MSG: geometry_msgs/Quaternion',
+        'MSG: geometry_msgs/Vector3', 'MSG: std_msgs/Header']
     assert 'geometry_msgs/Vector3 linear_acceleration' in sections[0]
     assert 'float64[9] orientation_covariance' in sections[0]
     # A decoder built from the text alone reads what rclpy serializes.
@@ -175,8 +210,6 @@ def test_an_imu_definition_has_every_type_it_uses():
     msg.header.frame_id = 'ground'
     msg.linear_acceleration.x = -1.25
     msg.orientation_covariance[0] = -1.0
-    schema = Schema(id=1, name='sensor_msgs/msg/Imu', encoding='ros2msg',
-                    data=definition.encode())
     decoded = DecoderFactory().decoder_for('cdr', schema)(serialize_message(msg))
     assert (decoded.header.stamp.sec, decoded.header.stamp.nanosec) == (12, 345)
     assert decoded.header.frame_id == 'ground'
@@ -186,43 +219,61 @@ def test_an_imu_definition_has_every_type_it_uses():
 
 def test_type_names():
     assert type_name(JointState) == 'sensor_msgs/msg/JointState'
-    assert message_definition('std_msgs/String') == message_definition('std_msgs/msg/String')
+    assert type_name(Imu) == 'sensor_msgs/msg/Imu'
 
 
-@pytest.mark.parametrize('name, match', [
-    ('sensor_msgs/msg/NoSuchType', r'sensor_msgs/msg/NoSuchType: .*NoSuchType\.msg does not '
-                                   'exist'),
-    ('no_such_msgs/msg/Thing', "message package 'no_such_msgs' is not installed"),
-])
-def test_a_missing_definition_is_an_error(name, match):
-    with pytest.raises(BagError, match=match):
-        message_definition(name)
+class StubNode:
+    """As much of a node as subscribing needs before it creates the subscription."""
+
+    def resolve_topic_name(self, topic):
+        return '/' + topic
 
 
-def test_offered_qos_profiles_are_rmw_enum_values():
-    (profile,) = yaml.safe_load(offered_qos_profiles(topics.LATCHED_QOS))
-    assert profile == {
-        'history': KEEP_LAST, 'depth': 1, 'reliability': RELIABLE,
-        'durability': TRANSIENT_LOCAL, 'deadline': {'sec': 0, 'nsec': 0},
-        'lifespan': {'sec': 0, 'nsec': 0}, 'liveliness': 0,
-        'liveliness_lease_duration': {'sec': 0, 'nsec': 0},
-        'avoid_ros_namespace_conventions': False}
+def test_an_unknown_message_type_is_an_error(tmp_path):
+    class Thing:
+        __module__ = 'no_such_msgs.msg._thing'
+
+    bag = BagRecorder(tmp_path / 'bag')
+    with pytest.raises(BagError, match='/thing: no definition of no_such_msgs/msg/Thing'):
+        bag.subscribe(StubNode(), Thing, 'thing', print, topics.LOOP_QOS)
+    bag.close()
+
+
+def test_qos_profiles_are_rmw_enum_values():
+    profile = bag_module.qos_profile(topics.LATCHED_QOS)
+    assert (profile.history.value, profile.depth, profile.reliability.value,
+            profile.durability.value, profile.liveliness.value) == (
+                KEEP_LAST, 1, RELIABLE, TRANSIENT_LOCAL, 0)
+    assert profile.deadline == profile.lifespan == profile.liveliness_lease_duration == (0, 0)
+    assert profile.avoid_ros_namespace_conventions is False
+
+
+def test_a_bag_is_replaced_but_not_a_directory_with_other_files(tmp_path):
+    directory = tmp_path / 'bag'
+    first = BagRecorder(directory).close()
+    assert [path.name for path in first] == [MCAP_FILE, 'metadata.yaml']
+    second = BagRecorder(directory).close()
+    assert second == first and all(path.exists() for path in second)
+    (directory / 'notes.txt').write_text('mine')
+    with pytest.raises(BagError, match='holds other files than a bag'):
+        BagRecorder(directory)
+    assert (directory / 'notes.txt').read_text() == 'mine'
 
 
 def test_a_bag_that_fails_leaves_the_other_files(episode, tmp_path):
     result, _ = episode
 
     class FailingBag:
-        def write(self, directory):
-            raise BagError(f'{pathlib.Path(directory).name}: cannot write')
+        def close(self):
+            raise BagError('bag: cannot write')
 
     with pytest.raises(BagError, match='bag: cannot write'):
         write_files(tmp_path, result, FailingBag())
     assert (tmp_path / SUMMARY_FILE).exists()
 
 
-def test_without_mcap_writing_a_bag_says_what_to_install(monkeypatch, tmp_path):
-    monkeypatch.setitem(sys.modules, 'mcap.writer', None)  # import mcap.writer fails
-    with pytest.raises(BagError, match='needs the Python package mcap .*pip install mcap'):
-        BagRecorder().write(tmp_path / 'bag')
+def test_without_rosbags_writing_a_bag_says_what_to_install(monkeypatch, tmp_path):
+    monkeypatch.setitem(sys.modules, 'rosbags.rosbag2', None)  # import rosbags.rosbag2 fails
+    with pytest.raises(BagError, match='needs the Python package rosbags .*pip install rosbags'):
+        BagRecorder(tmp_path / 'bag')
     assert not (tmp_path / 'bag').exists()

@@ -36,7 +36,7 @@ from delay_lqr_ros.nodes.executor import make_executor  # noqa: E402
 from delay_lqr_ros.nodes.faults import THROTTLE  # noqa: E402
 from delay_lqr_ros.nodes.messages import force_message, state_message  # noqa: E402
 from delay_lqr_ros.nodes.plant import PlantNode  # noqa: E402
-from delay_lqr_ros.nodes.recording import SUMMARY_FILE  # noqa: E402
+from delay_lqr_ros.nodes.recorder.files import SUMMARY_FILE  # noqa: E402
 
 T_NS = 2_000_000
 LOOP = ('state', 'floor_acceleration', 'ground_acceleration', 'actuator_command',

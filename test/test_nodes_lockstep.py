@@ -26,8 +26,8 @@ from delay_lqr_ros.core.lqr import design_gain  # noqa: E402
 from delay_lqr_ros.core.simulation import simulate  # noqa: E402
 from delay_lqr_ros.core.stability import spectral_radius  # noqa: E402
 from delay_lqr_ros.harness import Episode, run_episode  # noqa: E402
-from delay_lqr_ros.nodes import recorder as recorder_module  # noqa: E402
-from delay_lqr_ros.nodes.recording import HISTORIES_FILE, SUMMARY_FILE  # noqa: E402
+from delay_lqr_ros.nodes.recorder import node as recorder_module  # noqa: E402
+from delay_lqr_ros.nodes.recorder.files import HISTORIES_FILE, SUMMARY_FILE  # noqa: E402
 
 RTOL = 1e-9
 HISTORIES = ('drift', 'drift_velocity', 'accel', 'command', 'applied', 'ground')

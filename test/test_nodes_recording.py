@@ -11,7 +11,8 @@ from conftest import require_rclpy
 require_rclpy()
 
 from delay_lqr_ros.core.simulation import peaks  # noqa: E402
-from delay_lqr_ros.nodes.recording import EpisodeLog, RecordingError, write_files  # noqa: E402
+from delay_lqr_ros.nodes.recorder.files import write_files  # noqa: E402
+from delay_lqr_ros.nodes.recorder.log import EpisodeLog, RecordingError  # noqa: E402
 
 T_NS = 2_000_000
 

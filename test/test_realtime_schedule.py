@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from delay_lqr_ros.nodes.recording import RecordingError
+from delay_lqr_ros.nodes.recorder.log import pair_releases, RealtimeLog, RecordingError, runs
 from delay_lqr_ros.nodes.schedule import ForceTimeline, ReleaseQueue, RESOLUTION_NS
-from delay_lqr_ros.nodes.timing import pair_releases, period_timing, RealtimeLog, runs, spread
+from delay_lqr_ros.nodes.timing import period_timing, spread
 
 T = 2_000_000
 START = 1_700_000_000_000_000_000

@@ -13,13 +13,15 @@ It takes the loop topics serialized, keeps the bytes, and reads them (see
 episode end is in or a summary is requested: a message it cannot use is
 dropped and counted then.  An std_msgs/Empty on ``peaks_request``
 asks for the summary of what has been recorded so far.  With ``output_dir``
-set it writes ``summary.json``, ``histories.csv`` and the ROS 2 bag ``bag/``
-(MCAP, every message it received; see :mod:`.bag`) there.
+set when the node starts, it streams every message it receives into the ROS 2
+bag ``bag/`` there (MCAP; see :mod:`.bag`), and at the end of the episode
+writes ``summary.json`` and ``histories.csv`` (see :mod:`.files`) into
+``output_dir`` and closes the bag.
 
 Real-time mode (``mode: realtime``): the histories are relative to the
 episode start that the plant reports, a sample without a command counts as
 zero command, and the summary has a ``realtime`` entry (see
-:class:`.timing.RealtimeLog`): tick jitter, late samples, missed ticks,
+:class:`.log.RealtimeLog`): tick jitter, late samples, missed ticks,
 command-to-release and release-to-arrival delays, watchdog and command gaps.
 Once ``episode_end`` is in, it waits up to ``FINISH_GRACE`` for the command
 answering the last sample.
@@ -27,22 +29,23 @@ answering the last sample.
 
 from dataclasses import replace
 import json
+import pathlib
 
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.task import Future
 from std_msgs.msg import Empty, String
 
-from . import topics
 from .bag import BagError, BagRecorder
-from .executor import spin_node
-from .faults import InputGuard, MONOTONIC, STRICT
-from .messages import read_floor_acceleration, read_force, read_ground, read_state
-from . import wire
-from .params import check_recorder, ParameterSet, REALTIME, RECORDER_SPECS
-from .params import recorder_defaults
-from .recording import CHANNELS, EpisodeLog, RecordingError, write_files
-from .timing import RealtimeLog
+from .files import BAG_DIR, write_files
+from .log import CHANNELS, EpisodeLog, RealtimeLog, RecordingError
+from .. import topics
+from ..executor import spin_node
+from ..faults import InputGuard, MONOTONIC, STRICT
+from ..messages import read_floor_acceleration, read_force, read_ground, read_state
+from .. import wire
+from ..params import check_recorder, ParameterSet, REALTIME, RECORDER_SPECS
+from ..params import recorder_defaults
 
 FINISH_GRACE = 0.5
 """Real-time mode: longest wait [s, wall clock] for the last command after episode_end."""
@@ -64,9 +67,9 @@ class RecorderNode(Node):
         self._params = ParameterSet(
             self, RECORDER_SPECS, recorder_defaults(), check_recorder,
             self._configure)
-        # Keep the messages for a bag only when there is somewhere to write it: they cost a
-        # clock reading per message and memory for the whole episode.
-        self._bag = BagRecorder() if self._params.config.output_dir else None
+        # A bag only when there is somewhere to write it: it costs a clock reading and a write
+        # per message.
+        self._bag = self._open_bag(self._params.config.output_dir)
         building = self._params.config.common.building
         n, r = building.n, building.r
         self._end = None
@@ -99,10 +102,28 @@ class RecorderNode(Node):
         self._subs.append(self.create_subscription(
             Empty, topics.PEAKS_REQUEST, self._on_request, topics.LOOP_QOS))
 
+    def _open_bag(self, output_dir):
+        if not output_dir:
+            return None
+        try:
+            return BagRecorder(pathlib.Path(output_dir) / BAG_DIR)
+        except (OSError, BagError) as error:
+            self.get_logger().error(f'output_dir {output_dir!r}: no bag ({error})')
+            return None
+
     def _subscribe(self, msg_type, topic, callback, qos, raw=False):
         if self._bag is None:
             return self.create_subscription(msg_type, topic, callback, qos, raw=raw)
         return self._bag.subscribe(self, msg_type, topic, callback, qos, raw=raw)
+
+    def destroy_node(self):
+        """Close the bag if the episode did not close it (its messages so far), then destroy."""
+        if self._bag is not None and not self._bag.closed:
+            try:
+                self._bag.close()
+            except BagError as error:
+                self.get_logger().error(str(error))
+        super().destroy_node()
 
     @property
     def result(self):

@@ -1,0 +1,197 @@
+"""ROS 2 bags in MCAP format of the messages a node receives, written as they arrive.
+
+A :class:`BagRecorder` writes every message its subscriptions receive, with
+the time it arrived, into a rosbag2 directory bag through rosbags' rosbag2
+writer (MCAP storage, zstd-compressed chunks)::
+
+    <name>/<name>.mcap       MCAP, profile ros2
+    <name>/metadata.yaml     rosbag2 bag metadata (version 8), written on close
+
+``ros2 bag info|play <name>`` (rosbag2 with its mcap storage plugin), Foxglove
+and PlotJuggler read it.  Each message type has one schema in ``ros2msg``
+encoding, its full definition (the type and every type it uses) and RIHS01
+type hash from rosbags' type store of the ROS distro (``ROS_DISTRO``, else
+the latest).  The data are the CDR bytes as they arrived (the subscriptions
+take them serialized), as ``ros2 bag record`` stores them; their time, in
+integer ns, is when they arrived on the node's clock (ROS time: the system
+clock, or the simulation's /clock with ``use_sim_time``).
+
+Messages are handed to the writer :data:`WRITE_EVERY` at a time, so that
+memory stays bounded by that batch and the writer's chunk (1 MiB).
+"""
+
+import os
+import pathlib
+
+from rclpy.serialization import deserialize_message
+
+WRITE_EVERY = 1024
+"""Messages kept before they are written together (arrival order across topics)."""
+BAG_VERSION = 8
+"""rosbag2 metadata version written: read by Jazzy and later."""
+METADATA_FILE = 'metadata.yaml'
+
+
+class BagError(ValueError):
+    """A bag that cannot be written (a message type unknown, rosbags missing, a file error)."""
+
+
+def type_name(msg_type):
+    """Return the ROS 2 name of a message class, e.g. ``'sensor_msgs/msg/JointState'``."""
+    package, interface = msg_type.__module__.split('.')[:2]
+    return f'{package}/{interface}/{msg_type.__name__}'
+
+
+def qos_profile(qos):
+    """Return an rclpy QoS profile as rosbags' ``Qos`` (the policies as rmw enum values).
+
+    Parameters
+    ----------
+    qos : rclpy.qos.QoSProfile
+
+    Returns
+    -------
+    rosbags.interfaces.Qos
+    """
+    from rosbags.interfaces import (
+        Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime)
+
+    def duration(value):
+        return QosTime(*divmod(value.nanoseconds, 10**9))
+    return Qos(QosHistory(int(qos.history)), int(qos.depth),
+               QosReliability(int(qos.reliability)), QosDurability(int(qos.durability)),
+               duration(qos.deadline), duration(qos.lifespan),
+               QosLiveliness(int(qos.liveliness)), duration(qos.liveliness_lease_duration),
+               bool(qos.avoid_ros_namespace_conventions))
+
+
+class BagRecorder:
+    """A ROS 2 bag being written from what a node's subscriptions receive.
+
+    Parameters
+    ----------
+    directory : str or path-like
+        The bag directory, created; a bag already there (``<name>.mcap`` and
+        ``metadata.yaml``, nothing else) is replaced.
+
+    Raises
+    ------
+    BagError
+        If rosbags is missing or the directory holds something else.
+    OSError
+        If the directory cannot be created.
+    """
+
+    def __init__(self, directory):
+        try:
+            from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
+            from rosbags.typesys import get_typestore, Stores
+        except ImportError as error:
+            raise BagError(f'writing a bag needs the Python package rosbags ({error}); '
+                           'install it with pip install rosbags') from error
+        self.directory = pathlib.Path(directory)
+        for name in (f'{self.directory.name}.mcap', METADATA_FILE):
+            (self.directory / name).unlink(missing_ok=True)
+        try:
+            if self.directory.exists():
+                self.directory.rmdir()
+        except OSError as error:
+            raise BagError(f'{self.directory} holds other files than a bag ({error})') from error
+        distro = os.environ.get('ROS_DISTRO', '').upper()
+        self._types = get_typestore(getattr(Stores, f'ROS2_{distro}', Stores.LATEST))
+        self._writer = Writer(self.directory, version=BAG_VERSION,
+                              storage_plugin=StoragePlugin.MCAP)
+        self._writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
+        self._writer.open()
+        self._pending = []
+        self._error = None
+        self._closed = False
+
+    def subscribe(self, node, msg_type, topic, callback, qos, raw=False):
+        """Create a subscription of ``node`` whose messages also go into the bag.
+
+        Parameters
+        ----------
+        node : rclpy.node.Node
+        msg_type : type
+            Message class.
+        topic : str
+            Topic name, as for ``create_subscription`` (resolved in the node's
+            namespace for the bag).
+        callback : callable
+            Called with each message after it is kept.
+        qos : rclpy.qos.QoSProfile
+            Also recorded as the profile the topic is offered with.
+        raw : bool
+            Call ``callback`` with the serialized message (bytes), as a raw
+            subscription does, instead of the message object.
+
+        Returns
+        -------
+        rclpy.subscription.Subscription
+
+        Raises
+        ------
+        BagError
+            If rosbags does not know the message type.
+        """
+        from rosbags.typesys import TypesysError
+
+        name = node.resolve_topic_name(topic)
+        msgtype = type_name(msg_type)
+        try:
+            connection = self._writer.add_connection(
+                name, msgtype, typestore=self._types, offered_qos_profiles=[qos_profile(qos)])
+        except (TypesysError, KeyError) as error:
+            raise BagError(f'{name}: no definition of {msgtype} ({error})') from error
+        clock = node.get_clock()
+        pending = self._pending
+        keep = pending.append
+
+        def receive(data):
+            keep((connection, clock.now().nanoseconds, data))
+            if len(pending) >= WRITE_EVERY:
+                self.flush()
+            callback(data if raw else deserialize_message(data, msg_type))
+        return node.create_subscription(msg_type, topic, receive, qos, raw=True)
+
+    @property
+    def closed(self):
+        """True once :meth:`close` was called (messages received since are dropped)."""
+        return self._closed
+
+    def flush(self):
+        """Write the messages kept so far (after a file error or close: drop them)."""
+        if self._error is None and not self._closed:
+            try:
+                for connection, log_time, data in self._pending:
+                    self._writer.write(connection, log_time, data)
+            except OSError as error:
+                self._error = error
+                self._writer.abort()
+        self._pending.clear()
+
+    def close(self):
+        """Write the messages kept, finish the MCAP file and write ``metadata.yaml``.
+
+        Returns
+        -------
+        list of pathlib.Path
+            The MCAP file and the metadata file.
+
+        Raises
+        ------
+        BagError
+            If writing failed (during the episode or now).
+        """
+        self.flush()
+        if not self._closed:
+            self._closed = True
+            if self._error is None:
+                try:
+                    self._writer.close()
+                except OSError as error:
+                    self._error = error
+        if self._error is not None:
+            raise BagError(f'{self.directory}: {self._error}')
+        return [self.directory / f'{self.directory.name}.mcap', self.directory / METADATA_FILE]

@@ -1,0 +1,342 @@
+"""What the recorder keeps of an episode, and the episode it makes of it (no rclpy here).
+
+A log collects the samples of each channel as they arrive and turns them into
+an :class:`EpisodeResult`, the node-loop twin of the core's
+``SimulationResult`` (same fields, same ``peaks()``): :class:`EpisodeLog` in
+lockstep, where every stamp is kT, and :class:`RealtimeLog` in real time,
+where the stamps are ROS time (the system clock): state, floor and ground
+accelerations of sample k and the controller's command U(k) are stamped
+start + kT, the applied forces with the instant the delay node released
+them.  Both give the episode-relative histories at kT; the real-time one adds
+its timing in the ``realtime`` summary.
+"""
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from ..timing import spread
+from ...core.discretization import NS_PER_S
+from ...core.simulation import SimulationResult
+
+CHANNELS = ('state', 'accel', 'ground', 'command', 'applied')
+SAMPLED = CHANNELS[:-1]
+"""Channels with one message per sample, stamped kT."""
+
+PAIRING_WINDOW = 64
+"""Commands searched ahead when pairing an applied force with the command it forwards."""
+
+
+class RecordingError(ValueError):
+    """Samples that do not form an episode (gaps, wrong stamps)."""
+
+
+@dataclass
+class EpisodeResult(SimulationResult):
+    """Time histories of an episode run through the nodes, sampled at kT.
+
+    The fields of the core's SimulationResult (``peaks()`` included), with
+    ``applied`` the force the delay node delivered that acts from kT on (before
+    the plant's force limit, which the plant counts in ``saturated_samples``),
+    and:
+
+    Attributes
+    ----------
+    reason : str
+        Why the episode ended: 'completed', 'diverged', 'peer_timeout' or
+        'startup_timeout'.
+    saturated_samples : int
+        Samples in which the plant clipped the force to its force limit.
+    wall_time : float
+        Wall-clock time [s] the episode took (set by the harness).
+    dropped : dict
+        Messages the nodes dropped, ``{node: {topic: {reason: count}}}`` (only
+        nodes that dropped something).
+    error : str or None
+        The plant's one-line reason for a run that failed; None otherwise.
+    realtime : dict or None
+        Timing of a real-time episode (None in lockstep): ``start_ns`` (ROS time
+        of sample 0), the plant's tick timing (``period_jitter_s``,
+        ``late_samples``, ``missed_ticks``), ``command_to_release_s``,
+        ``release_to_arrival_s``, ``command_to_arrival_s``, the watchdog's events
+        and gaps, and ``command_gaps`` (samples without a command).
+    applied_delay : ndarray, shape (N,), or None
+        Real time: when U(k) reached the plant after its stamp kT [s], the
+        measured command-to-application delay (NaN: not before the episode ended).
+    """
+
+    reason: str = 'completed'
+    saturated_samples: int = 0
+    wall_time: float = float('nan')
+    dropped: dict = field(default_factory=dict)
+    error: str = None
+    realtime: dict = None
+    applied_delay: np.ndarray = None
+
+    @property
+    def samples(self):
+        """Number of samples recorded."""
+        return len(self.time)
+
+    def summary(self):
+        """Return the peaks and how the episode ended, as a JSON-ready dict."""
+        summary = {**self.peaks(), 'samples': self.samples, 'reason': self.reason,
+                   'diverged_at': self.diverged_at,
+                   'saturated_samples': self.saturated_samples,
+                   'spectral_radius': None if np.isnan(self.spectral_radius)
+                   else self.spectral_radius, 'dropped': self.dropped, 'error': self.error}
+        if self.realtime is not None:
+            summary['realtime'] = self.realtime
+        return summary
+
+
+class _ChannelLog:
+    """Stamps and values of each channel, in arrival order.
+
+    Parameters
+    ----------
+    n : int
+        Stories.
+    r : int
+        Actuators.
+    period_ns : int
+        Sampling period T [ns].
+    """
+
+    COUNTED = CHANNELS
+    """Channels whose shortest length is the number of samples recorded."""
+
+    def __init__(self, n, r, period_ns):
+        self._n = n
+        self._r = r
+        self._period_ns = period_ns
+        self._stamps = {channel: [] for channel in CHANNELS}
+        self._values = {channel: [] for channel in CHANNELS}
+        self._counts = dict.fromkeys(CHANNELS, 0)
+
+    def add(self, channel, stamp_ns, values):
+        """Keep one message of a channel ('state', 'accel', 'ground', 'command', 'applied')."""
+        self.extend(channel, [stamp_ns], np.reshape(values, (1, -1)))
+
+    def extend(self, channel, stamps_ns, values):
+        """Keep messages of a channel, ``stamps_ns`` (m,) [ns] with ``values`` (m, width)."""
+        if len(stamps_ns):
+            self._stamps[channel].append(np.asarray(stamps_ns, dtype=np.int64))
+            self._values[channel].append(np.asarray(values, dtype=float))
+            self._counts[channel] += len(stamps_ns)
+
+    def count(self):
+        """Return the number of samples recorded (the shortest of the counted channels)."""
+        return min(self._counts[channel] for channel in self.COUNTED)
+
+    def _channel(self, channel):
+        """Return the stamps (m,) and values (m, width) of a channel."""
+        stamps, values = self._stamps[channel], self._values[channel]
+        if len(stamps) > 1:
+            stamps[:] = [np.concatenate(stamps)]
+            values[:] = [np.concatenate(values)]
+        if not stamps:
+            return np.zeros(0, dtype=np.int64), np.zeros((0, 1))
+        return stamps[0], values[0]
+
+    def _episode(self, count, channels, reason, saturated_samples):
+        """Return the EpisodeResult of ``count`` samples of episode-relative channels.
+
+        ``channels`` maps each channel to its (stamps [ns], values); the
+        sampled channels must hold one message at each kT, k < count, first.
+        """
+        counts = {channel: len(channels[channel][0]) for channel in CHANNELS}
+        if min(counts.values()) < count:
+            raise RecordingError(f'expected {count} samples on every topic, got {counts}')
+        expected = np.arange(count) * self._period_ns
+        sampled = {}
+        for channel in SAMPLED:
+            stamps, values = channels[channel]
+            stamps = stamps[:count]
+            if not np.array_equal(stamps, expected):
+                k = int(np.argmax(stamps != expected))
+                raise RecordingError(
+                    f'{channel}: sample {k} expected at {expected[k]} ns, got {stamps[k]} ns')
+            sampled[channel] = values[:count]
+        state = sampled['state'].reshape(count, 2 * self._n)
+        diverged = reason == 'diverged'
+        return EpisodeResult(
+            time=expected / 1e9, drift=state[:, :self._n], drift_velocity=state[:, self._n:],
+            accel=sampled['accel'].reshape(count, self._n), command=sampled['command'].reshape(
+                count, self._r),
+            applied=self._acting(*channels['applied'], expected),
+            ground=sampled['ground'].reshape(count), stable=not diverged,
+            diverged_at=count if diverged else None, reason=reason,
+            saturated_samples=saturated_samples)
+
+    def _acting(self, stamps, values, times_ns):
+        """Return the delivered force acting from each time on (the latest stamped <= t)."""
+        values = values.reshape(-1, self._r)
+        index = np.searchsorted(stamps, times_ns, side='right') - 1
+        acting = np.zeros((len(times_ns), self._r))
+        acting[index >= 0] = values[index[index >= 0]]
+        return acting
+
+
+class EpisodeLog(_ChannelLog):
+    """Samples of a lockstep episode, in arrival order per channel, stamped kT.
+
+    Parameters
+    ----------
+    n : int
+        Stories.
+    r : int
+        Actuators.
+    period_ns : int
+        Sampling period T [ns].
+    """
+
+    def result(self, samples=None, reason='completed', saturated_samples=0):
+        """Return the episode as arrays.
+
+        Parameters
+        ----------
+        samples : int, optional
+            Number of samples N of the episode (default: as many as every
+            channel has).
+        reason : str
+            How the episode ended ('diverged' marks it unstable).
+        saturated_samples : int
+
+        Returns
+        -------
+        EpisodeResult
+
+        Raises
+        ------
+        RecordingError
+            If a channel misses samples or a sample's stamp is not kT.
+        """
+        count = self.count() if samples is None else samples
+        channels = {channel: self._channel(channel) for channel in CHANNELS}
+        return self._episode(count, channels, reason, saturated_samples)
+
+
+class RealtimeLog(_ChannelLog):
+    """What the recorder received of a real-time episode, in arrival order per channel.
+
+    Parameters
+    ----------
+    n : int
+        Stories.
+    r : int
+        Actuators.
+    period_ns : int
+        Sampling period T [ns].
+    """
+
+    COUNTED = ('state', 'accel', 'ground')
+    """The channels the plant publishes."""
+
+    def commanded(self, sample):
+        """Return True once the command answering ``sample`` (or a later one) has arrived."""
+        states, commands = self._stamps['state'], self._stamps['command']
+        return bool(commands and states) and (
+            int(commands[-1][-1]) - int(states[0][0]) >= sample * self._period_ns)
+
+    def result(self, samples=None, reason='completed', saturated_samples=0, realtime=None):
+        """Return the episode as arrays at kT, k = 0..N-1, relative to its start.
+
+        Parameters
+        ----------
+        samples : int, optional
+            Number of samples N (default: as many as the plant's channels have).
+        reason : str
+        saturated_samples : int
+        realtime : dict, optional
+            The plant's real-time report (``start_ns`` and its timing); default
+            the first state's stamp as the start.
+
+        Returns
+        -------
+        EpisodeResult
+            Samples without a command count as zero command and are listed
+            in ``realtime['command_gaps']``; ``applied`` follows the release
+            stamps (the plant applies each force on arrival: ``applied_delay``).
+
+        Raises
+        ------
+        RecordingError
+            If a channel misses samples or a sample's stamp is not start + kT.
+        """
+        count = self.count() if samples is None else samples
+        period = self._period_ns
+        realtime = dict(realtime or {})
+        received = {channel: self._channel(channel) for channel in CHANNELS}
+        states = received['state'][0]
+        start = realtime.setdefault('start_ns', int(states[0]) if len(states) else 0)
+        channels = {channel: (stamps - start, values)
+                    for channel, (stamps, values) in received.items()}
+        # Command k is the first one stamped start + kT; a sample without one counts as zero.
+        stamps, values = received['command']
+        k, off = np.divmod(stamps - start, period)
+        at_sample = np.flatnonzero((off == 0) & (k >= 0) & (k < count))
+        ks, first = np.unique(k[at_sample], return_index=True)
+        commands = np.zeros((count, self._r))
+        commands[ks] = values[at_sample[first]].reshape(-1, self._r)
+        channels['command'] = (np.arange(count) * period, commands)
+        # The forces still held by the delay node when the episode ended act after its last
+        # sample: entries stamped from N T on stand for them and never act on the histories.
+        stamps, values = channels['applied']
+        missing = max(count - len(stamps), 0)
+        after = max(count * period, int(stamps[-1]) if len(stamps) else 0)
+        channels['applied'] = (np.concatenate([stamps, np.full(missing, after)]),
+                               np.concatenate([values.reshape(-1, self._r),
+                                               np.zeros((missing, self._r))]))
+        result = self._episode(count, channels, reason, saturated_samples)
+        commands, applied = (list(zip(*received[channel])) for channel in ('command', 'applied'))
+        pairs = pair_releases(commands, applied)
+        realtime['command_to_release_s'] = spread(
+            [applied[i][0] - commands[j][0] for j, i in pairs])
+        # The plant's i-th arrival is the i-th force released.
+        latencies = realtime.pop('arrival_latencies_ns', None) or []
+        delays = np.full(count, np.nan)
+        for j, i in pairs:
+            k = (commands[j][0] - start) // period
+            if i < len(latencies) and 0 <= k < count:
+                delays[k] = (applied[i][0] - commands[j][0] + latencies[i]) / NS_PER_S
+        realtime['command_to_arrival_s'] = spread(delays[np.isfinite(delays)] * NS_PER_S)
+        realtime['command_gaps'] = runs(sorted(set(range(count)) - set(ks.tolist())))
+        return replace(result, realtime=realtime, applied_delay=delays)
+
+
+def pair_releases(commands, applied):
+    """Pair each applied force with the command it forwards.
+
+    The delay node forwards every command once and in order, unchanged, so
+    the i-th applied force is the next command with the same forces.
+
+    Parameters
+    ----------
+    commands, applied : sequence of (int, ndarray)
+        (stamp [ns], force [N]) in arrival order.
+
+    Returns
+    -------
+    list of (int, int)
+        (index in ``commands``, index in ``applied``) of each pair.
+    """
+    pairs, i = [], 0
+    for index, (_, force) in enumerate(applied):
+        for j in range(i, min(i + PAIRING_WINDOW, len(commands))):
+            if np.array_equal(commands[j][1], force):
+                pairs.append((j, index))
+                i = j + 1
+                break
+    return pairs
+
+
+def runs(indices):
+    """Return the runs of consecutive integers as [[first, last], ...]."""
+    result = []
+    for k in indices:
+        if result and k == result[-1][1] + 1:
+            result[-1][1] = k
+        else:
+            result.append([k, k])
+    return result
