@@ -12,7 +12,6 @@ import pathlib
 import sys
 
 from mcap.reader import make_reader
-from mcap.records import Schema
 from mcap_ros2.decoder import DecoderFactory
 import numpy as np
 import pytest

@@ -140,15 +140,19 @@ def test_package_xml_parses_with_catkin_pkg():
 
 
 def test_console_scripts_are_the_node_modules_and_the_cli():
+    # A node is a module nodes/<name>.py or a package nodes/<name>/ with its node in node.py.
     scripts = declared_scripts()
+    nodes = ROOT / PACKAGE / 'nodes'
     node_modules = {
-        path.stem for path in (ROOT / PACKAGE / 'nodes').glob('*.py')
+        path.stem if path.name != 'node.py' else path.parent.name:
+            '.'.join(path.relative_to(ROOT).with_suffix('').parts)
+        for path in [*nodes.glob('*.py'), *nodes.glob('*/node.py')]
         if any(isinstance(node, ast.FunctionDef) and node.name == 'main'
                for node in ast.parse(path.read_text(encoding='utf-8')).body)}
-    expected = {name: '{}.nodes.{}:main'.format(PACKAGE, name) for name in NODES}
+    assert set(node_modules) == set(NODES), 'node modules with a main(): {}'.format(node_modules)
+    expected = {name: node_modules[name] + ':main' for name in NODES}
     expected['delay-lqr'] = PACKAGE + '.cli:main'
     assert scripts == expected
-    assert node_modules == set(NODES), 'node modules with a main(): {}'.format(node_modules)
 
 
 @pytest.mark.parametrize('name', sorted(NODES) + ['delay-lqr'])
