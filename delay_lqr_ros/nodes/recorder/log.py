@@ -181,14 +181,7 @@ class _ChannelLog:
 class EpisodeLog(_ChannelLog):
     """Samples of a lockstep episode, in arrival order per channel, stamped kT.
 
-    Parameters
-    ----------
-    n : int
-        Stories.
-    r : int
-        Actuators.
-    period_ns : int
-        Sampling period T [ns].
+    Made as every log, ``EpisodeLog(n, r, period_ns)`` (see :class:`_ChannelLog`).
     """
 
     def result(self, samples=None, reason='completed', saturated_samples=0):
@@ -220,14 +213,7 @@ class EpisodeLog(_ChannelLog):
 class RealtimeLog(_ChannelLog):
     """What the recorder received of a real-time episode, in arrival order per channel.
 
-    Parameters
-    ----------
-    n : int
-        Stories.
-    r : int
-        Actuators.
-    period_ns : int
-        Sampling period T [ns].
+    Made as every log, ``RealtimeLog(n, r, period_ns)`` (see :class:`_ChannelLog`).
     """
 
     COUNTED = ('state', 'accel', 'ground')

@@ -7,16 +7,17 @@ summary on ``peaks`` (std_msgs/String, JSON, transient-local): ``drift_m`` and
 ``force_N`` (peak |command|), ``stable`` (false when the plant stopped a
 diverging response), ``samples``, ``reason``, ``diverged_at``,
 ``saturated_samples``, ``dropped`` (the messages the plant and the recorder
-dropped, see :mod:`.faults`), ``error`` (why a failed run ended), ``complete``.
+dropped, see :mod:`..faults`), ``error`` (why a failed run ended), ``complete``.
 It takes the loop topics serialized, keeps the bytes, and reads them (see
-:mod:`.wire`) :data:`READ_EVERY` messages of a topic at a time, and when the
+:mod:`..wire`) :data:`READ_EVERY` messages of a topic at a time, and when the
 episode end is in or a summary is requested: a message it cannot use is
 dropped and counted then.  An std_msgs/Empty on ``peaks_request``
 asks for the summary of what has been recorded so far.  With ``output_dir``
 set when the node starts, it streams every message it receives into the ROS 2
 bag ``bag/`` there (MCAP; see :mod:`.bag`), and at the end of the episode
 writes ``summary.json`` and ``histories.csv`` (see :mod:`.files`) into
-``output_dir`` and closes the bag.
+``output_dir`` and closes the bag; a node destroyed before the end closes the
+bag with the messages received so far.
 
 Real-time mode (``mode: realtime``): the histories are relative to the
 episode start that the plant reports, a sample without a command counts as
