@@ -24,7 +24,8 @@ require_rclpy()
 from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
 from sensor_msgs.msg import Imu, JointState  # noqa: E402
 
-from delay_lqr_ros.harness import run_episode  # noqa: E402
+from delay_lqr_ros.core.config import load_setup  # noqa: E402
+from delay_lqr_ros.harness import Episode, run_episode  # noqa: E402
 from delay_lqr_ros.nodes import topics  # noqa: E402
 from delay_lqr_ros.nodes.recorder import bag as bag_module  # noqa: E402
 from delay_lqr_ros.nodes.recorder.bag import BagError, BagRecorder, type_name  # noqa: E402
@@ -132,6 +133,18 @@ def test_the_bag_is_written_while_the_episode_runs(monkeypatch, tmp_path):
     assert sum(batches) == messages
     summary, _, _ = read_bag(tmp_path / BAG_DIR / MCAP_FILE)
     assert summary.statistics.message_count == messages
+
+
+def test_a_node_destroyed_before_the_end_closes_the_bag_it_has(tmp_path):
+    setup = load_setup().with_changes(duration=SAMPLES * T_NS / 1e9)
+    with Episode(setup, output_dir=str(tmp_path)) as episode:
+        while episode.plant.sample < 20:
+            episode.executor.spin_once(timeout_sec=1.0)
+    assert not (tmp_path / SUMMARY_FILE).exists()
+    info = yaml.safe_load((tmp_path / BAG_DIR / 'metadata.yaml').read_text())[
+        'rosbag2_bagfile_information']
+    summary, _, _ = read_bag(tmp_path / BAG_DIR / MCAP_FILE)
+    assert 0 < info['message_count'] == summary.statistics.message_count < 5 * SAMPLES
 
 
 def installed_type_hash(name):
