@@ -31,9 +31,9 @@ from .nodes.faults import PeerTimeoutError
 from .nodes.parameters import defaults
 from .nodes.plant_params import PLANT_SPECS
 from .nodes.plant import PlantNode
-from .nodes.recorder import RecorderNode
-from .nodes.recorder_params import RECORDER_SPECS
-from .nodes.recording import EpisodeResult
+from .nodes.recorder.log import EpisodeResult
+from .nodes.recorder.node import RecorderNode
+from .nodes.recorder.params import RECORDER_SPECS
 
 __all__ = ['Episode', 'EpisodeResult', 'node_parameters', 'PeerTimeoutError', 'run_episode']
 

@@ -31,8 +31,8 @@ from delay_lqr_ros.nodes.delay import DelayNode  # noqa: E402
 from delay_lqr_ros.nodes.delay_params import DELAY_SPECS  # noqa: E402
 from delay_lqr_ros.nodes.plant import PlantNode  # noqa: E402
 from delay_lqr_ros.nodes.plant_params import PLANT_SPECS  # noqa: E402
-from delay_lqr_ros.nodes.recorder import RecorderNode  # noqa: E402
-from delay_lqr_ros.nodes.recorder_params import RECORDER_SPECS  # noqa: E402
+from delay_lqr_ros.nodes.recorder.node import RecorderNode  # noqa: E402
+from delay_lqr_ros.nodes.recorder.params import RECORDER_SPECS  # noqa: E402
 
 T = 0.002
 SETTINGS = settings(max_examples=80, deadline=None,

@@ -12,7 +12,7 @@ from .controller_params import CONTROLLER_SPECS
 from .delay_params import DELAY_SPECS
 from .parameters import BOOL, DOUBLE_ARRAY, FromSetup, INTEGER_ARRAY, STRING
 from .plant_params import PLANT_SPECS
-from .recorder_params import RECORDER_SPECS
+from .recorder.params import RECORDER_SPECS
 from ..core.config import load_setup
 
 NODES = (('plant', PLANT_SPECS), ('controller', CONTROLLER_SPECS), ('delay', DELAY_SPECS),

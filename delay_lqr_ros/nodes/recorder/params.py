@@ -2,12 +2,12 @@
 
 from dataclasses import dataclass
 
-from .common_params import check_common, Common, COMMON_SPECS, MODE_SPEC
-from .parameters import Spec, STRING
+from ..common_params import check_common, Common, COMMON_SPECS, MODE_SPEC
+from ..parameters import Spec, STRING
 
 RECORDER_SPECS = COMMON_SPECS + (MODE_SPEC,) + (
     Spec('output_dir', STRING, '', 'Directory for summary.json, histories.csv and (if set when '
-         "the node starts) the MCAP bag at the end of the episode; '' = write nothing"),
+         "the node starts) the MCAP bag, written as messages arrive; '' = write nothing"),
 )
 
 
