@@ -4,7 +4,8 @@
 one Python loop over the samples, numpy batched over the cases.  Gains and
 command histories are padded to the longest delay, and every case carries
 its own segment matrices (one segment per sample for a whole-period delay,
-two when a fractional delay switches the force within the sample).  It uses
+two when a fractional delay switches the force within the sample, as
+:mod:`.force_schedule` says).  It uses
 the reference simulation's integrator, force schedule, saturation,
 divergence test and peak summary, so its peaks equal those of
 :func:`simulation.simulate` to round-off.
@@ -19,7 +20,8 @@ import numpy as np
 from .blas import blas_single_threaded
 from .discretization import NS_PER_S, SampleIntegrator
 from .lqr import design_gain
-from .simulation import force_schedule, is_diverged, peaks, saturate
+from .force_schedule import acting_durations, delay_ns, delay_window
+from .simulation import is_diverged, peaks, saturate
 from .stability import delay_margin, spectral_radius
 
 _PROGRESS_EVERY = 100
@@ -127,44 +129,40 @@ def _gains(designs, n_state, r, periods):
 class _Segments:
     """Per-case transition matrices of the two force segments of a sample.
 
-    A whole-period case integrates one segment of T and then an identity
-    (exactly the reference simulation's single step); a fractional case
-    integrates T - mbar with U(k-l), then mbar with U(k-l+1), from the sample
-    k = l - 1 on (before it both forces are zero and the simulation takes one
-    segment of T).
+    Sample k sees U(k-l) and U(k-l+1) (see :func:`.force_schedule.delay_window`),
+    acting for the durations :func:`.force_schedule.acting_durations` gives.
+    Before the sample k = l - 1 there is no U(k-l+1): U(k-l) = 0 acts for T,
+    then an identity (exactly the reference simulation's single step); so does
+    a whole-period case throughout.
     """
 
-    def __init__(self, integrator, lags, mbar_ns):
+    def __init__(self, integrator, lags, releases):
+        self._integrator = integrator
+        self._releases = releases
         period_ns = integrator.period_ns
         cases = len(lags)
         whole = integrator.segment(period_ns)
-        n_state, r = whole[1].shape
-        self.fractional = bool(np.any(mbar_ns))
+        self.fractional = bool(np.any(releases[:, 1] < period_ns))
         self.first = [np.empty((cases,) + np.shape(m)) for m in whole]
-        self.second = [np.zeros((cases,) + np.shape(m)) for m in whole]
-        self.second[0][:] = np.eye(n_state)
+        self.second = [np.empty((cases,) + np.shape(m)) for m in whole]
         self.second_start = np.zeros(cases)
-        self._split = {}
-        for c in range(cases):
-            for block, value in zip(self.first, whole):
-                block[c] = value
-            if mbar_ns[c]:
-                head = period_ns - int(mbar_ns[c])
-                self._split[c] = (integrator.segment(head), integrator.segment(int(mbar_ns[c])),
-                                  head / NS_PER_S)
-        self.split_at = np.where(np.asarray(mbar_ns) > 0, np.maximum(np.asarray(lags) - 1, 0),
-                                 -1)
         self.index = np.arange(cases)
+        self._set(self.index, np.array([[period_ns, 0]] * cases))
+        self.split_at = np.where(releases[:, 1] < period_ns, np.maximum(lags - 1, 0), -1)
+
+    def _set(self, rows, durations):
+        for row, (head, tail) in zip(rows, durations.tolist()):
+            for blocks, duration in ((self.first, head), (self.second, tail)):
+                for block, value in zip(blocks, self._integrator.segment(duration)):
+                    block[row] = value
+            self.second_start[row] = head / NS_PER_S
 
     def update(self, k):
-        """Switch the fractional cases whose force starts to change within sample k."""
-        for row in np.flatnonzero(self.split_at == k):
-            head, tail, start = self._split[int(self.index[row])]
-            for block, value in zip(self.first, head):
-                block[row] = value
-            for block, value in zip(self.second, tail):
-                block[row] = value
-            self.second_start[row] = start
+        """Switch the fractional cases whose U(k-l+1) is first released within sample k."""
+        rows = np.flatnonzero(self.split_at == k)
+        if rows.size:
+            self._set(rows, acting_durations(self._releases[self.index[rows]],
+                                             self._integrator.period_ns))
 
     def keep(self, rows):
         """Drop every case but ``rows`` (a boolean mask)."""
@@ -242,12 +240,12 @@ def _run(building, sample_period, ground, designs, delays, force_limit, progress
     integrator = SampleIntegrator(a, b, e, sample_period)
     period_s = integrator.period_ns / NS_PER_S
     n, r = building.n, building.r
-    schedule = [force_schedule(x, sample_period) for x in delays]
-    lags = np.array([lag for lag, _ in schedule], dtype=int)
+    lags, releases = delay_window([delay_ns(x, sample_period) for x in delays],
+                                  integrator.period_ns)
     # U(k) is kept at column pad + k; the zeros in front are the U(j < 0).
     pad = max([1, *lags] + [d.l for d in designs if d is not None])
     state_gain, history_gain = _gains(designs, 2 * n, r, pad)
-    segments = _Segments(integrator, lags, [m for _, m in schedule])
+    segments = _Segments(integrator, lags, releases)
     commands = np.zeros((cases, pad + n_samples + 1, r))
     z = np.zeros((cases, 2 * n))
     live = np.arange(cases)

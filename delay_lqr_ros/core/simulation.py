@@ -1,7 +1,7 @@
 """Reference closed-loop simulation, exact between samples.
 
 This is the ROS-free twin of the node loop: the same control law class, the
-same sample integrator and the same force schedule, so a lockstep run
+same sample integrator and the same force schedule (:mod:`.force_schedule`), so a lockstep run
 through the nodes reproduces it to round-off.
 """
 
@@ -10,8 +10,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from .controller import DelayCompensatedLaw
-from .discretization import decompose_delay, SampleIntegrator, seconds_to_ns
+from .discretization import SampleIntegrator
 from .finite import all_finite
+from .force_schedule import delay_ns, ForceQueue
 from .stability import spectral_radius
 
 DIVERGENCE_DRIFT = 1.0
@@ -34,27 +35,6 @@ def is_diverged(z, limit=DIVERGENCE_DRIFT):
         z = z.tolist()
     n = len(z) // 2
     return n > 0 and not (all_finite(z) and max(map(abs, z[:n])) <= limit)
-
-
-def force_schedule(actual_delay, sample_period):
-    """Return how delayed commands reach the structure within each sample.
-
-    Parameters
-    ----------
-    actual_delay : float
-        Delay lambda = l T - mbar [s].
-    sample_period : float
-        T [s].
-
-    Returns
-    -------
-    l : int
-        U(k-l) acts from kT on.
-    mbar_ns : int
-        U(k-l+1) takes over for the last mbar_ns ns of the sample (0: never).
-    """
-    lag, _ = decompose_delay(actual_delay, sample_period)
-    return lag, lag * seconds_to_ns(sample_period) - seconds_to_ns(actual_delay)
 
 
 def saturate(force, force_limit):
@@ -144,9 +124,10 @@ def simulate(building, sample_period, ground, design=None, actual_delay=0.0, for
     ca, da = building.absolute_acceleration_output()
     integrator = SampleIntegrator(a, b, e, sample_period, ca, da)
     n, r = building.n, building.r
-    lag, mbar_ns = force_schedule(actual_delay, sample_period)
+    period_ns = integrator.period_ns
+    lag_ns = delay_ns(actual_delay, sample_period)
     law = None if design is None else DelayCompensatedLaw(design, 2 * n, r)
-    zero = np.zeros(r)
+    forces = ForceQueue(np.zeros(r))
 
     z = np.zeros(2 * n)
     states = np.zeros((n_samples, 2 * n))
@@ -161,14 +142,11 @@ def simulate(building, sample_period, ground, design=None, actual_delay=0.0, for
         states[k] = z
         if law is not None:
             commands[k] = law.command(z)
-        first = saturate(commands[k - lag], force_limit) if k >= lag else zero
-        if mbar_ns and k - lag + 1 >= 0:
-            # U(k-l+1) reaches the structure mbar before the end of the sample.
-            second = saturate(commands[k - lag + 1], force_limit)
-            segments = [(integrator.period_ns - mbar_ns, first), (mbar_ns, second)]
-        else:
-            segments = [(integrator.period_ns, first)]
-        applied[k] = first
+        start = k * period_ns
+        # U(k) reaches the structure at kT + lambda.
+        forces.push(start + lag_ns, saturate(commands[k], force_limit))
+        segments = forces.segments(start, start + period_ns)
+        applied[k] = segments[0][1]
         out = integrator.advance(z, ground[k], ground[k + 1], segments)
         z, accel[k] = out[:2 * n], out[2 * n:]
 
