@@ -29,7 +29,7 @@ from delay_lqr_ros.core.ground_motion import episode_ground  # noqa: E402
 from delay_lqr_ros.core.lqr import design_gain  # noqa: E402
 from delay_lqr_ros.core.simulation import simulate  # noqa: E402
 from delay_lqr_ros.harness import Episode, PeerTimeoutError, run_episode  # noqa: E402
-from delay_lqr_ros.nodes import plant as plant_module, topics  # noqa: E402
+from delay_lqr_ros.nodes import plant_lockstep, topics  # noqa: E402
 from delay_lqr_ros.nodes.controller import ControllerNode  # noqa: E402
 from delay_lqr_ros.nodes.delay import DelayNode  # noqa: E402
 from delay_lqr_ros.nodes.executor import make_executor  # noqa: E402
@@ -269,7 +269,7 @@ def test_cli_prints_a_peer_timeout_in_one_line(capsys, monkeypatch):
 
 def test_a_flood_of_forces_leaves_the_plant_queue_at_its_bound(ros_context, bench, capfd):
     executor, namespace, add = bench
-    limit = plant_module.PENDING_LIMIT
+    limit = plant_lockstep.PENDING_LIMIT
     samples = limit + 2000
     plant = add(PlantNode(context=ros_context, namespace=namespace, parameter_overrides=[
         Parameter('duration', value=samples * T_NS / 1e9), Parameter('startup_delay', value=0.0),

@@ -7,7 +7,9 @@ that started at ``start_ns`` covers [start + kT, start + (k+1)T) of wall time.
 instants; the latest one that has arrived acts, from its arrival (rounded up
 to :data:`RESOLUTION_NS`) on, so each sample is integrated exactly with the
 force segments its arrivals make.  Its watchdog applies a safe force when no
-force has arrived for a while, and keeps the gaps.
+force has arrived for a while, and keeps the gaps.  The segments themselves
+come from :class:`..core.force_schedule.ForceQueue`, arrival instants standing
+for release instants.
 
 :class:`ReleaseQueue` is the delay node's side: the commands it holds until
 their release time, in order and bounded.
@@ -16,6 +18,8 @@ their release time, in order and bounded.
 from collections import deque
 
 import numpy as np
+
+from ..core.force_schedule import ForceQueue
 
 RESOLUTION_NS = 10_000
 """Arrival instants are rounded up to 10 us, so a sample has at most T / 10 us + 1
@@ -61,14 +65,15 @@ class ForceTimeline:
     def __init__(self, r, period_ns, start_ns, watchdog_timeout_ns, watchdog_action):
         self._period = period_ns
         self._start = start_ns
-        self._pending = deque()
-        self._acting = np.zeros(r)
+        self._forces = ForceQueue(np.zeros(r), RESOLUTION_NS)
         self._last_arrival = None
         self._newest_arrival = None
         self._last_release = None
         self.gaps = []
         self.latencies_ns = []
         self.stale = 0
+        self._timeout = None
+        self._action = None
         self.configure_watchdog(watchdog_timeout_ns, watchdog_action)
 
     def configure_watchdog(self, timeout_ns, action):
@@ -113,14 +118,16 @@ class ForceTimeline:
         if self._newest_arrival is not None and arrival_ns < self._newest_arrival:
             arrival_ns = self._newest_arrival   # a clock step must not reorder forces
         self._newest_arrival = arrival_ns
-        self._pending.append((arrival_ns, force))
+        self._forces.push(arrival_ns, force)
         self.latencies_ns.append(arrival_ns - release_ns)
         return True
 
-    def _take(self, k, arrival_ns):
-        self._last_arrival = arrival_ns
-        if self.tripped:
-            self.gaps[-1][1] = k
+    def _taken(self, k, held):
+        """Note a force taken in sample k if fewer than ``held`` forces are left waiting."""
+        if len(self._forces) < held:
+            self._last_arrival = self._forces.last_release
+            if self.tripped:
+                self.gaps[-1][1] = k
 
     def begin(self, k, watch=True):
         """Return the force [N] acting just after the start of sample k.
@@ -131,15 +138,16 @@ class ForceTimeline:
         when forces may still wait in its own queue).
         """
         start = self.sample_start(k)
-        while self._pending and self._pending[0][0] <= start:
-            arrival, self._acting = self._pending.popleft()
-            self._take(k, arrival)
+        forces = self._forces
+        held = len(forces)
+        forces.begin(start)
+        self._taken(k, held)
         if (watch and self._last_arrival is not None and not self.tripped
                 and start - self._last_arrival >= self._timeout):
             self.gaps.append([k, None])
             if self._action == 'zero':
-                self._acting = np.zeros_like(self._acting)
-        return self._acting
+                forces.acting = np.zeros_like(forces.acting)
+        return forces.acting
 
     def segments(self, k):
         """Return the force segments of sample k, whose end has passed.
@@ -149,17 +157,9 @@ class ForceTimeline:
         list of (int, ndarray)
             (duration [ns], force [N]) in time order; the durations add up to T.
         """
-        start, end = self.sample_start(k), self.sample_start(k + 1)
-        segments, offset, force = [], 0, self._acting
-        while self._pending and self._pending[0][0] < end:
-            arrival, following = self._pending.popleft()
-            at = min(max(-(-(arrival - start) // RESOLUTION_NS) * RESOLUTION_NS, offset),
-                     self._period)
-            segments.append((at - offset, force))
-            offset, force = at, following
-            self._take(k, arrival)
-        segments.append((self._period - offset, force))
-        self._acting = force
+        held = len(self._forces)
+        segments = self._forces.segments(self.sample_start(k), self.sample_start(k + 1))
+        self._taken(k, held)
         return segments
 
 

@@ -1,0 +1,154 @@
+"""The plant's real-time stepper (``mode: realtime``): a wall-clock timer at 1/T.
+
+Sample k is stamped start + kT in ROS time (the system clock; /clock is not
+published).  Each force acts from the instant it arrives (see
+:class:`.schedule.ForceTimeline`); once the end of sample k has passed, the
+plant integrates it exactly with those segments and publishes sample k + 1
+(several samples after a missed tick).  When no force has arrived for
+``watchdog_timeout`` it applies ``watchdog_action`` (zero force, or hold the
+last one) until a force arrives again; it looks at the samples the plant
+publishes on time, not at those it catches up after a missed tick (their
+forces may still wait in its own queue).  ``episode_end`` then carries a
+``realtime`` report: the start, tick jitter, late samples, missed ticks,
+release-to-arrival latency and the watchdog's gaps.
+"""
+
+from rclpy.clock import Clock, ClockType
+
+from . import topics
+from .plant_stepper import Stepper
+from .schedule import ForceTimeline, RESOLUTION_NS
+from .timing import period_timing, spread
+from ..core.discretization import seconds_to_ns
+from ..core.simulation import saturate
+
+FUTURE_TOLERANCE_NS = 1_000_000
+"""A force that arrives more than this before its release stamp is reported
+(the delay node's clock is ahead of the plant's, or it runs in lockstep mode)."""
+
+
+class RealtimeStepper(Stepper):
+    """Steps the plant on the wall clock, with the forces that have arrived."""
+
+    def __init__(self, node, config, outputs, end):
+        super().__init__(node, config, outputs, end)
+        # Every segment a real-time sample can have, computed now rather than mid-tick.
+        period = self._period_ns
+        for duration in range(0, period + 1, RESOLUTION_NS):
+            self._integrator.segment(duration)
+            self._integrator.segment(period - duration)
+        self._wall = Clock(clock_type=ClockType.SYSTEM_TIME)
+        self._timeline = None
+        self._tick_timer = None
+        self._running = False
+        self._published = []
+        self._missed = 0
+        self._tripped = False
+
+    def configure(self, config):
+        """Take a changed configuration (``force_limit``, the watchdog)."""
+        super().configure(config)
+        if self._timeline is not None:
+            self._timeline.configure_watchdog(
+                seconds_to_ns(config.watchdog_timeout), config.watchdog_action)
+
+    def start(self):
+        """Publish sample 0 now, then complete one sample per tick of the wall clock."""
+        config = self._config
+        start = self._wall.now().nanoseconds
+        self._timeline = ForceTimeline(
+            config.common.building.r, self._period_ns, start,
+            seconds_to_ns(config.watchdog_timeout), config.watchdog_action)
+        self._running = True
+        self._publish_sample(start)
+        self._tick_timer = self._node.create_timer(
+            config.common.sample_period, self._tick, clock=self._wall)
+
+    def take(self, msg):
+        """Take a force: it acts from now on."""
+        force = self._outputs.guard.read(topics.APPLIED_FORCE, self._read_force, msg,
+                                         order=None)
+        if force is None:
+            return
+        stamp, force = force
+        now = self._wall.now().nanoseconds
+        logger = self._node.get_logger()
+        if not self._timeline.arrive(now, stamp, force):
+            logger.warning(
+                f'applied_force released at {stamp} ns, before the previous one: ignored',
+                throttle_duration_sec=1.0)
+        elif stamp - now > FUTURE_TOLERANCE_NS:
+            logger.warning(
+                f'applied_force arrived {(stamp - now) / 1e9:.6f} s before its release stamp: '
+                "is the delay node's clock ahead, or the delay node in mode 'lockstep'?",
+                throttle_duration_sec=1.0)
+
+    def finish(self):
+        """Stop the ticks; return the ``realtime`` report (none if it never started)."""
+        self._running = False
+        if self._timeline is None:
+            return {}
+        self._tick_timer.cancel()
+        return {'realtime': self._report()}
+
+    def _publish_sample(self, now):
+        """Publish sample k; the watchdog looks only when the plant is on time."""
+        k = self.k
+        timeline, outputs = self._timeline, self._outputs
+        time_ns = timeline.sample_start(k)
+        on_time = timeline.sample_start(k + 1) > now
+        acting = saturate(timeline.begin(k, on_time), self._config.force_limit)
+        self._report_watchdog(k)
+        self._published.append(now)
+        outputs.state.publish(self._state_wire.encode(time_ns, self._z))
+        outputs.ground.publish(self._ground_wire.encode(time_ns, (self._ground[k],)))
+        outputs.accel.publish(self._accel_wire.encode(
+            time_ns, self._ca.dot(self._z) + self._da.dot(acting)))
+
+    def _tick(self):
+        """Complete every sample whose end has passed (more than one after a missed tick)."""
+        now = self._wall.now().nanoseconds
+        completed = 0
+        timeline = self._timeline
+        while self._running and timeline.sample_start(self.k + 1) <= now:
+            self._missed += completed > 0
+            completed += 1
+            k = self.k
+            segments = timeline.segments(k)
+            self._report_watchdog(k)
+            self._z = self._integrator.step(
+                self._z, self._ground[k], self._ground[k + 1], self._clip(segments)).tolist()
+            if self._next_sample():
+                self._publish_sample(now)
+
+    def _report_watchdog(self, k):
+        """Log the watchdog's safe force starting or ending in sample k."""
+        tripped = self._timeline.tripped
+        if tripped == self._tripped:
+            return
+        self._tripped = tripped
+        config = self._config
+        if tripped:
+            self._node.get_logger().warning(
+                f'watchdog: no force for {config.watchdog_timeout:g} s: '
+                f'{config.watchdog_action} force from sample {k} on')
+        else:
+            first = self._timeline.gaps[-1][0]
+            self._node.get_logger().info(
+                f'watchdog: a force arrived again in sample {k}, after '
+                f'{k - first} samples of {config.watchdog_action} force')
+
+    def _report(self):
+        """Return the timing and watchdog report of the episode (JSON-ready)."""
+        timeline, config = self._timeline, self._config
+        return {
+            'start_ns': timeline.sample_start(0),
+            **period_timing(self._published, self._period_ns),
+            'missed_ticks': self._missed,
+            'release_to_arrival_s': spread(timeline.latencies_ns),
+            'arrival_latencies_ns': timeline.latencies_ns,
+            'stale_forces': timeline.stale,
+            'watchdog': {'action': config.watchdog_action,
+                         'timeout_s': config.watchdog_timeout,
+                         'events': len(timeline.gaps), 'gaps': timeline.gaps},
+        }

@@ -1,0 +1,119 @@
+"""What the plant's two steppers share: one episode's building, state and sample index.
+
+:class:`~.plant.PlantNode` keeps the topics, parameters and start-up; a
+stepper (:class:`~.plant_lockstep.LockstepStepper` or
+:class:`~.plant_realtime.RealtimeStepper`) runs the samples of the episode:
+
+``start()``
+    the episode starts (the peers are matched);
+``take(msg)``
+    an ``applied_force`` message (raw bytes) arrived during the episode;
+``configure(config)``
+    a live parameter changed;
+``finish()``
+    the episode ended: stop, and return what the stepper adds to ``episode_end``.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .messages import read_force
+from .wire import floor_acceleration_format, force_format, ground_format, state_format
+from ..core.discretization import SampleIntegrator
+from ..core.simulation import is_diverged, saturate
+
+
+@dataclass(frozen=True)
+class PlantOutputs:
+    """The plant node's publishers and input guard, as the steppers use them."""
+
+    state: object
+    accel: object
+    ground: object
+    clock: object
+    guard: object
+
+
+class Stepper:
+    """The sample loop of one episode, without its clock (see the module docstring).
+
+    Parameters
+    ----------
+    node : rclpy.node.Node
+        The plant node (its logger and timers).
+    config : params.PlantConfig
+        Validated configuration.
+    outputs : PlantOutputs
+    end : callable
+        Called with the reason ('completed', 'diverged') when the episode ends.
+    """
+
+    watches_peers = False
+    """True if the node is to end an episode whose peers stop answering (lockstep)."""
+
+    def __init__(self, node, config, outputs, end):
+        self._node = node
+        self._config = config
+        self._outputs = outputs
+        self._end = end
+        building = config.common.building
+        a, b, e = building.state_space()
+        self._ca, self._da = building.absolute_acceleration_output()
+        self._integrator = SampleIntegrator(
+            a, b, e, config.common.sample_period, self._ca, self._da)
+        self._period_ns = self._integrator.period_ns
+        n, r = building.n, building.r
+        self._state_wire, self._accel_wire = state_format(n), floor_acceleration_format(n)
+        self._ground_wire = ground_format()
+        self._read_force = force_format(r).reader(lambda msg: read_force(msg, r))
+        self._ground = config.ground.tolist()  # Python floats: cheaper per sample
+        self.samples = len(config.ground) - 1
+        """Samples N of the episode."""
+        self.k = 0
+        """Index of the sample in progress."""
+        self._z = [0.0] * (2 * n)  # Python floats: encoded and checked every sample
+        self.saturated = 0
+        """Samples in which the force limit clipped a force."""
+
+    @property
+    def pending(self):
+        """Number of forces held for later samples."""
+        return 0
+
+    def configure(self, config):
+        """Take a changed configuration (live parameters only: the building stays)."""
+        self._config = config
+
+    def start(self):
+        """Start the episode."""
+        raise NotImplementedError
+
+    def take(self, msg):
+        """Take an ``applied_force`` message (raw bytes) that arrived during the episode."""
+        raise NotImplementedError
+
+    def finish(self):
+        """Stop; return the entries this stepper adds to the ``episode_end`` summary."""
+        return {}
+
+    def _clip(self, segments):
+        """Apply the force limit to each segment; count the sample if it clipped."""
+        limit = self._config.force_limit
+        if not limit:
+            return segments
+        clipped = [(duration, saturate(f, limit)) for duration, f in segments]
+        if any(not np.array_equal(c, f) for (_, c), (_, f) in zip(clipped, segments)):
+            self.saturated += 1
+        return clipped
+
+    def _next_sample(self):
+        """Go on to sample k + 1 (Z(k+1) is in); return False if the episode ended there."""
+        self.k += 1
+        if self.k == self.samples:
+            self._end('completed')
+        elif is_diverged(self._z):
+            self._end('diverged')
+        else:
+            return True
+        return False
