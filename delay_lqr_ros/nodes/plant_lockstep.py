@@ -7,7 +7,7 @@ state produces one command, which the delay node forwards once).  Forces
 issued later act from (k+1)T on at the earliest, so it then knows every force
 acting on [kT, (k+1)T): it publishes the floor accelerations at kT+ (with the
 force acting from kT), integrates to Z(k+1), switching force at the instants
-the stamps say (:class:`..core.force_schedule.ForceQueue`), and goes on with
+the stamps say (:class:`delay_lqr_ros.core.force_schedule.ForceQueue`), and goes on with
 k + 1.  A force stamped before the previous one or before the sample it would
 answer, or beyond :data:`PENDING_LIMIT` forces held, is dropped and counted.
 """
@@ -80,8 +80,8 @@ class LockstepStepper(Stepper):
         time_ns = k * self._period_ns
         if time_ns >= self._next_clock_ns:
             self._publish_clock(time_ns)
-        self._outputs.ground.publish(self._ground_wire.encode(time_ns, (self._ground[k],)))
-        self._outputs.state.publish(self._state_wire.encode(time_ns, self._z))
+        self._publish_ground(self._ground_wire.encode(time_ns, (self._ground[k],)))
+        self._publish_state(self._state_wire.encode(time_ns, self._z))
 
     def _publish_clock(self, time_ns):
         self._clock_msg.clock.sec, self._clock_msg.clock.nanosec = divmod(time_ns, NS_PER_S)
@@ -97,6 +97,6 @@ class LockstepStepper(Stepper):
             self._z, self._ground[k], self._ground[k + 1], self._clip(segments)).tolist()
         n_state = len(self._z)
         self._z = values[:n_state]
-        self._outputs.accel.publish(self._accel_wire.encode(start, values[n_state:]))
+        self._publish_accel(self._accel_wire.encode(start, values[n_state:]))
         if self._next_sample():
             self._publish_sample()

@@ -94,15 +94,15 @@ class RealtimeStepper(Stepper):
     def _publish_sample(self, now):
         """Publish sample k; the watchdog looks only when the plant is on time."""
         k = self.k
-        timeline, outputs = self._timeline, self._outputs
+        timeline = self._timeline
         time_ns = timeline.sample_start(k)
         on_time = timeline.sample_start(k + 1) > now
         acting = saturate(timeline.begin(k, on_time), self._config.force_limit)
         self._report_watchdog(k)
         self._published.append(now)
-        outputs.state.publish(self._state_wire.encode(time_ns, self._z))
-        outputs.ground.publish(self._ground_wire.encode(time_ns, (self._ground[k],)))
-        outputs.accel.publish(self._accel_wire.encode(
+        self._publish_state(self._state_wire.encode(time_ns, self._z))
+        self._publish_ground(self._ground_wire.encode(time_ns, (self._ground[k],)))
+        self._publish_accel(self._accel_wire.encode(
             time_ns, self._ca.dot(self._z) + self._da.dot(acting)))
 
     def _tick(self):

@@ -57,6 +57,8 @@ class Stepper:
         self._config = config
         self._outputs = outputs
         self._end = end
+        self._publish_state, self._publish_accel = outputs.state.publish, outputs.accel.publish
+        self._publish_ground = outputs.ground.publish
         building = config.common.building
         a, b, e = building.state_space()
         self._ca, self._da = building.absolute_acceleration_output()

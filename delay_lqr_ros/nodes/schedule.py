@@ -8,7 +8,7 @@ instants; the latest one that has arrived acts, from its arrival (rounded up
 to :data:`RESOLUTION_NS`) on, so each sample is integrated exactly with the
 force segments its arrivals make.  Its watchdog applies a safe force when no
 force has arrived for a while, and keeps the gaps.  The segments themselves
-come from :class:`..core.force_schedule.ForceQueue`, arrival instants standing
+come from :class:`delay_lqr_ros.core.force_schedule.ForceQueue`, arrival instants standing
 for release instants.
 
 :class:`ReleaseQueue` is the delay node's side: the commands it holds until
