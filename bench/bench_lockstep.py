@@ -569,7 +569,7 @@ def run_counted(loop, kind, sim_time, setup):
     print(REPORT + json.dumps({'check': outcome.check}), flush=True)
 
 
-def count_instructions(loop, kind, sim_time, samples, domain_id):
+def count_instructions(loop, kind, sim_time, samples, domain_id, wire_format='fast'):
     """Return the instructions callgrind counts in the spin of an episode, or what failed.
 
     Returns
@@ -583,7 +583,7 @@ def count_instructions(loop, kind, sim_time, samples, domain_id):
             '--trace-children-skip=*callgrind_control*', sys.executable,
             str(pathlib.Path(__file__).resolve()), '--count', loop, '--executor', kind,
             '--samples', str(samples), '--domain-id', str(domain_id)] + ['--sim-time'] * sim_time
-    env = dict(child_env(), PYTHONHASHSEED='0')  # the same dict layouts in every run
+    env = dict(child_env(wire_format), PYTHONHASHSEED='0')  # the same dict layouts in every run
     try:
         proc = subprocess.run(argv, env=env, stdin=subprocess.DEVNULL, capture_output=True,
                               text=True, timeout=COUNT_LIMIT)
@@ -597,9 +597,13 @@ def count_instructions(loop, kind, sim_time, samples, domain_id):
     return int(collected[-1]), 'ok'
 
 
-def print_instructions(kind, domain_id):
-    """Print callgrind's instructions per sample of the one-process stack and loop (a)."""
-    runs = [(loop, sim_time, samples) for sim_time in (False, True) for loop in ('stack', 'a')
+def print_instructions(kind, domain_id, wires=('fast',)):
+    """Print callgrind's instructions per sample of the one-process stack and loop (a).
+
+    The stack is counted with each wire format of ``wires`` (see ``--wire``).
+    """
+    loops = [('stack', wire_format) for wire_format in wires] + [('a', 'fast')]
+    runs = [(loop, sim_time, samples) for sim_time in (False, True) for loop in loops
             for samples in INSTRUCTION_SAMPLES]
     workers = min(len(runs), os.cpu_count() or 1)
     domains = queue.SimpleQueue()  # one domain per child running at once
@@ -609,7 +613,8 @@ def print_instructions(kind, domain_id):
     def count(run):
         domain = domains.get()
         try:
-            return count_instructions(run[0], kind, run[1], run[2], domain)
+            (loop, wire_format), sim_time, samples = run
+            return count_instructions(loop, kind, sim_time, samples, domain, wire_format)
         finally:
             domains.put(domain)
 
@@ -622,17 +627,19 @@ def print_instructions(kind, domain_id):
     for sim_time in (False, True):
         clock = 'sim time' if sim_time else 'wall clock'
         rows = {}
-        for loop in ('stack', 'a'):
+        for loop in loops:
             (first, check), (second, check_second) = (
                 counts[(loop, sim_time, samples)] for samples in INSTRUCTION_SAMPLES)
             if first is None or second is None:
                 rows[loop] = None, check if first is None else check_second
             else:
                 rows[loop] = (second - first) / (long - short), 'ok'
-        stack, a = rows['stack'][0], rows['a'][0]
-        ratio = f'{100 * a / stack:.0f} %' if stack and a else '-'
-        for loop, name, shown in (('stack', 'stack', ratio), ('a', 'loop (a)', '')):
+        a = rows[('a', 'fast')][0]
+        for loop in loops:
             value, check = rows[loop]
+            shown = '' if loop[0] == 'a' else (
+                f'{100 * a / value:.0f} %' if value and a else '-')
+            name = 'loop (a)' if loop[0] == 'a' else stack_name(loop[1], wires)
             value = '-' if value is None else f'{value:,.0f}'
             print(f'{name + ", " + clock:22s} {value:>19s} {shown:>11s}  {check}')
 
@@ -720,9 +727,12 @@ class Processes:
         self.stop()
 
 
-def child_env():
-    """Return the environment of a child process: this one's DDS confinement, no re-exec mark."""
-    env = dict(os.environ)
+def child_env(wire_format='fast'):
+    """Return the environment of a child process: this one's DDS confinement, no re-exec mark.
+
+    ``wire_format`` is the nodes' wire format (``DELAY_LQR_WIRE``, see ``nodes.wire.WIRE``).
+    """
+    env = dict(os.environ, DELAY_LQR_WIRE=wire_format)
     env.pop('_ROS_WHEELS_BOOTSTRAP_COMPLETE', None)
     root = str(pathlib.Path(delay_lqr_ros.__file__).resolve().parents[1])
     env['PYTHONPATH'] = os.pathsep.join(filter(None, [root, env.get('PYTHONPATH')]))
@@ -749,7 +759,7 @@ def reports(lines):
     return merged
 
 
-def run_stack_processes(setup, reference, sim_time, workdir, timeout):
+def run_stack_processes(setup, reference, sim_time, workdir, timeout, wire_format='fast'):
     """Run the four node modules as processes on a params file and return the Outcome."""
     document = yaml.safe_load(default_config_path().read_text())
     document['/**']['ros__parameters']['use_sim_time'] = sim_time
@@ -761,7 +771,7 @@ def run_stack_processes(setup, reference, sim_time, workdir, timeout):
     params.write_text(yaml.safe_dump(document))
     commands = {name: [sys.executable, '-m', f'delay_lqr_ros.nodes.{name}', '--ros-args',
                        '--params-file', str(params)] for name in NODE_ORDER}
-    with Processes(commands, child_env()) as procs:
+    with Processes(commands, child_env(wire_format)) as procs:
         if not procs.wait_for(lambda: first_match(procs.lines['plant'], EPISODE_START),
                               STARTUP_TIMEOUT):
             return Outcome.failed(f'not started: {procs.tail()}')
@@ -855,35 +865,57 @@ def run_child(role, kind, sim_time, spec, timeout):
 
 # -- the table ---------------------------------------------------------------------------------
 
-def configurations(kinds, processes):
-    """Return the runs to make: (name, loop, processes, executor, use_sim_time) tuples."""
+def stack_name(wire_format, wires):
+    """Return the stack's name in the tables: 'stack', or 'stack <wire>' with two formats."""
+    return 'stack' if len(wires) == 1 else f'stack {wire_format}'
+
+
+def configurations(kinds, processes, wires=('fast',)):
+    """Return the runs to make: (name, loop, processes, executor, use_sim_time, wire) tuples.
+
+    The stack runs once with each wire format of ``wires``, the loops with the fast one.
+    """
     runs = []
     for sim_time in (False, True):
         clock = 'sim time' if sim_time else 'wall clock'
-        runs += [(f'stack, {clock}', 'stack', 1, kind, sim_time) for kind in kinds]
-        runs += [(f'loop (a), {clock}', 'a', 1, kind, sim_time) for kind in kinds]
-    runs += [('loop (b)', 'b', 1, kind, False) for kind in kinds]
+        runs += [(f'{stack_name(w, wires)}, {clock}', 'stack', 1, kind, sim_time, w)
+                 for kind in kinds for w in wires]
+        runs += [(f'loop (a), {clock}', 'a', 1, kind, sim_time, 'fast') for kind in kinds]
+    runs += [('loop (b)', 'b', 1, kind, False, 'fast') for kind in kinds]
     if processes:
         for sim_time in (False, True):
             clock = 'sim time' if sim_time else 'wall clock'
-            runs.append((f'stack, {clock}', 'stack', 4, executors.DEFAULT_EXECUTOR, sim_time))
-            runs += [(f'loop (a), {clock}', 'a', 4, kind, sim_time) for kind in kinds]
+            runs += [(f'{stack_name(w, wires)}, {clock}', 'stack', 4,
+                      executors.DEFAULT_EXECUTOR, sim_time, w) for w in wires]
+            runs += [(f'loop (a), {clock}', 'a', 4, kind, sim_time, 'fast') for kind in kinds]
     return runs
+
+
+@contextlib.contextmanager
+def wire_selected(wire_format):
+    """Make the nodes created inside the block use ``wire_format`` (``nodes.wire.WIRE``)."""
+    before, wire.WIRE = wire.WIRE, wire_format
+    try:
+        yield
+    finally:
+        wire.WIRE = before
 
 
 def measure(run, setup, reference, args, workdir):
     """Make one run of a configuration and return its Outcome."""
-    _, loop, processes, kind, sim_time = run
+    _, loop, processes, kind, sim_time, wire_format = run
     gc.collect()
     try:
         if processes == 1 and loop == 'stack':
-            return run_stack_in_process(setup, reference, kind, sim_time, args.stall,
-                                        args.timeout)
+            with wire_selected(wire_format):
+                return run_stack_in_process(setup, reference, kind, sim_time, args.stall,
+                                            args.timeout)
         if processes == 1:
             return run_loop_in_process(loop == 'a', kind, sim_time, LoopSpec.of(setup),
                                        args.stall, args.timeout)
         if loop == 'stack':
-            return run_stack_processes(setup, reference, sim_time, workdir, args.timeout)
+            return run_stack_processes(setup, reference, sim_time, workdir, args.timeout,
+                                       wire_format)
         return run_loop_processes(kind, sim_time, setup.n_samples, args.stall, args.timeout)
     except (TimeoutError, ValueError, OSError) as error:
         return Outcome.failed(f'failed: {error}')
@@ -894,26 +926,30 @@ def percent(rate, ref):
     return '-' if not ref or np.isnan(rate) else f'{100 * rate / ref:.0f} %'
 
 
-def print_table(runs, best, rounds):
+def print_table(runs, best, rounds, wires=('fast',)):
     """Print the table of the best rates and the targets of the issue.
 
     ``rounds[run]`` holds the rate of each round of a run (NaN where it failed): the targets
-    also give the median and the range of the stack's ratio to loop (a) round by round.
+    also give the median and the range of the stack's ratio to loop (a) round by round.  The
+    targets are those of the stack with the first of ``wires``; with a second, the last lines
+    compare the stack's rate with each.
     """
-    def reference(loop, processes, sim_time):
-        """Return the fastest correct run of a loop, or None."""
+    def reference(loop, processes, sim_time, wire_format=wires[0]):
+        """Return the fastest correct run of a loop (of the stack: with a wire format)."""
         candidates = [r for r in runs if r[1:3] == (loop, processes) and best[r].ok
-                      and (loop == 'b' or r[4] == sim_time)]
+                      and (loop == 'b' or r[4] == sim_time)
+                      and (loop != 'stack' or r[5] == wire_format)]
         return max(candidates, key=lambda r: best[r].rate, default=None)
 
     def rate_of(run):
         return best[run].rate if run else None
 
     ref_b = rate_of(reference('b', 1, False))
-    print(f'{"configuration":22s} {"procs":>5s} {"executor":>8s} {"samples/s":>9s} '
+    width = max(22, *(len(run[0]) for run in runs))
+    print(f'{"configuration":{width}s} {"procs":>5s} {"executor":>8s} {"samples/s":>9s} '
           f'{"us/sample":>9s} {"% of (a)":>8s} {"% of (b)":>8s}  check')
     for run in runs:
-        name, loop, processes, kind, sim_time = run
+        name, loop, processes, kind, sim_time, _ = run
         outcome = best[run]
         ok_rate = outcome.rate if outcome.ok else float('nan')
         if outcome.ok:
@@ -922,7 +958,7 @@ def print_table(runs, best, rounds):
             rate = '-' if np.isnan(outcome.rate) else f'({outcome.rate:,.0f})'
             per = '-'
         ref_a = rate_of(reference('a', processes, sim_time)) if loop != 'b' else None
-        print(f'{name:22s} {processes:5d} {kind:>8s} {rate:>9s} {per:>9s} '
+        print(f'{name:{width}s} {processes:5d} {kind:>8s} {rate:>9s} {per:>9s} '
               f'{percent(ok_rate, ref_a):>8s} {percent(ok_rate, ref_b):>8s}  {outcome.check}')
     refs = [(f'(a) {processes} process(es), {"sim time" if sim_time else "wall clock"}',
              reference('a', processes, sim_time))
@@ -937,15 +973,28 @@ def print_table(runs, best, rounds):
         stack, ref_a = rate_of(best_stack), rate_of(best_a)
         if not stack or not ref_a or not ref_b:
             continue
-        paired = np.array(rounds[best_stack]) / np.array(rounds[best_a])
-        paired = 100 * paired[np.isfinite(paired)]
-        by_round = (f'; round by round {np.median(paired):.0f} % median, '
-                    f'{paired.min():.0f}-{paired.max():.0f} %' if paired.size else '')
+        by_round = by_rounds(rounds[best_stack], rounds[best_a])
         print(f"targets, one process, {'sim time' if sim_time else 'wall clock'}: stack "
               f'{100 * stack / ref_a:.0f} % of (a) (target >= 75 %: '
               f"{'met' if stack >= 0.75 * ref_a else 'MISSED'}{by_round}), "
               f'{100 * stack / ref_b:.0f} % of (b) (target >= 45 %: '
               f"{'met' if stack >= 0.45 * ref_b else 'MISSED'})")
+    for processes, sim_time in itertools.product((1, 4), (False, True)):
+        first = reference('stack', processes, sim_time)
+        for wire_format in wires[1:]:
+            other = reference('stack', processes, sim_time, wire_format)
+            if first and other:
+                print(f"wire, {processes} process(es), {'sim time' if sim_time else 'wall clock'}"
+                      f': stack {wires[0]} {100 * rate_of(first) / rate_of(other):.0f} % of '
+                      f'stack {wire_format}{by_rounds(rounds[first], rounds[other])}')
+
+
+def by_rounds(rates, references):
+    """Return '; round by round <median> % median, <min>-<max> %' of rates / references."""
+    paired = np.array(rates) / np.array(references)
+    paired = 100 * paired[np.isfinite(paired)]
+    return (f'; round by round {np.median(paired):.0f} % median, '
+            f'{paired.min():.0f}-{paired.max():.0f} %' if paired.size else '')
 
 
 def confine_dds(domain_id):
@@ -973,6 +1022,10 @@ def main():
     parser.add_argument('--instructions', action='store_true',
                         help='count instructions per sample under callgrind instead of timing '
                              '(one process, stack and loop (a); needs valgrind)')
+    parser.add_argument('--wire', default='fast',
+                        help="the stack's wire formats, comma-separated: fast (nodes.wire's "
+                             "layouts, the default), rclpy (rclpy's serializer); with both, "
+                             'the stack runs with each in every round')
     parser.add_argument('--stall', type=float, default=5.0,
                         help='seconds without a sample that end a run as stalled')
     parser.add_argument('--timeout', type=float, default=60.0,
@@ -999,9 +1052,13 @@ def main():
     if args.count:
         run_counted(args.count, args.executor, args.sim_time, setup)
         return
+    wires = args.wire.split(',')
+    if not set(wires) <= {'fast', 'rclpy'} or len(set(wires)) != len(wires):
+        parser.error(f'--wire: expected fast and/or rclpy, got {args.wire}')
     if args.profile:
         for sim_time in (False, True):
-            profile_stack(setup, sim_time, lines=30)
+            with wire_selected(wires[0]):
+                profile_stack(setup, sim_time, lines=30)
             print()
         return
     chosen = args.executors.split(',')
@@ -1014,9 +1071,9 @@ def main():
             parser.error('--instructions: valgrind not found (e.g. apt install valgrind)')
         if not kinds:
             parser.error('--instructions: no executor left to measure')
-        print_instructions(kinds[0], args.domain_id)
+        print_instructions(kinds[0], args.domain_id, wires)
         return
-    runs = configurations(kinds, args.processes)
+    runs = configurations(kinds, args.processes, wires)
     reference = reference_peaks(setup)
     best = {}
     print(f'rclpy from {pathlib.Path(rclpy.__file__).parent}, RMW '
@@ -1044,7 +1101,7 @@ def main():
     for run, failed in failures.items():
         if failed and best[run].ok:
             best[run] = Outcome(best[run].rate, f'ok; {len(failed)} run(s) failed: {failed[0]}')
-    print_table(runs, best, rounds)
+    print_table(runs, best, rounds, wires)
     print(f'load average at the end: {os.getloadavg()[0]:.2f}')
 
 

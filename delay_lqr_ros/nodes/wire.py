@@ -20,6 +20,7 @@ hands it to rclpy's ``deserialize_message`` and to the reader of
 """
 
 from math import isfinite
+import os
 import struct
 
 import numpy as np
@@ -238,14 +239,11 @@ def fields(data):
             that takes one per sample would pay more for the array than for
             the rest of the reading.
         """
-        fields, msg_type = self._fields, self.msg_type
+        fields, slow = self._fields, _deserializing(read, self.msg_type)
 
         def read_serialized(data):
             sample = fields(data)
-            if sample is None:
-                stamp, values = read(deserialize_message(data, msg_type))
-                return stamp, tuple(values.tolist())
-            return sample
+            return slow(data) if sample is None else sample
         return read_serialized
 
     def decode_many(self, messages):
@@ -367,21 +365,110 @@ def _subtract(spans, holes):
     return result
 
 
-def state_format(n):
-    """Return the WireFormat of the state of an n-story building (values: Z, (2n,))."""
-    return WireFormat(messages.state_message(0, np.zeros(2 * n)), ('position', 'velocity'))
+class RclpyFormat:
+    """The interface of :class:`WireFormat` through rclpy's own serializer, message objects.
+
+    Encoding builds the message with :mod:`.messages` and serializes it with
+    ``serialize_message``; every reading deserializes with ``deserialize_message``
+    and goes through the reader of :mod:`.messages` (``decode`` and
+    ``decode_many`` find no message in a layout of their own).  The plain rclpy
+    way, selected with :data:`WIRE` ``'rclpy'``: what the hand-written layouts
+    are measured against, and a fallback should one of them ever be wrong.
+
+    Parameters
+    ----------
+    build : callable
+        ``build(stamp_ns, values) -> message`` (a ``messages.*_message`` function).
+    msg_type : type
+        The message class.
+    width : int
+        Number of values.
+    """
+
+    def __init__(self, build, msg_type, width):
+        self.msg_type, self.width, self._build = msg_type, width, build
+
+    def encode(self, stamp_ns, values):
+        """Return the serialized message stamped ``stamp_ns`` [ns] with ``values``."""
+        return serialize_message(self._build(stamp_ns, np.asarray(values, dtype=float)))
+
+    def stamp(self, data):
+        """Return the stamp [ns] of a serialized message."""
+        return messages.stamp_ns(deserialize_message(data, self.msg_type).header.stamp)
+
+    def restamp(self, data, stamp_ns):
+        """Return a serialized message with its stamp set to ``stamp_ns`` [ns]."""
+        msg = deserialize_message(data, self.msg_type)
+        messages.set_stamp(msg, stamp_ns)
+        return serialize_message(msg)
+
+    def checked_stamp(self, data):
+        """Return None: a message is checked only by the reader of :meth:`reader`."""
+        return None
+
+    def decode(self, data):
+        """Return None: a message is read only by the reader of :meth:`reader`."""
+        return None
+
+    def reader(self, read):
+        """Return ``reader(data) -> (stamp [ns], values)`` of the deserialized message.
+
+        As :meth:`WireFormat.reader`, ``read`` the ``messages.read_*`` function.
+        """
+        return _deserializing(read, self.msg_type)
+
+    def decode_many(self, messages):
+        """Return zero stamps and values, none decoded: each goes to the reader.
+
+        Shapes as :meth:`WireFormat.decode_many`.
+        """
+        m = len(messages)
+        return np.zeros(m, dtype=np.int64), np.zeros((m, self.width)), np.zeros(m, dtype=bool)
 
 
-def force_format(r):
-    """Return the WireFormat of an actuator force message of r actuators (values: (r,))."""
-    return WireFormat(messages.force_message(0, np.zeros(r)), ('effort',))
+def _deserializing(read, msg_type):
+    """Return ``reader(data)``: ``read`` of the deserialized message, the values a tuple."""
+    def read_serialized(data):
+        stamp, values = read(deserialize_message(data, msg_type))
+        return stamp, tuple(np.atleast_1d(values).tolist())
+    return read_serialized
 
 
-def floor_acceleration_format(n):
-    """Return the WireFormat of the floor accelerations of n floors (values: (n,))."""
-    return WireFormat(messages.floor_acceleration_message(0, np.zeros(n)), ('effort',))
+WIRE = os.environ.get('DELAY_LQR_WIRE', 'fast')
+"""How the nodes (de)serialize the loop messages: ``'fast'`` the :class:`WireFormat`
+layouts, ``'rclpy'`` the :class:`RclpyFormat` (environment variable ``DELAY_LQR_WIRE``,
+read at import, so that a node's process and the benchmark's children agree)."""
+if WIRE not in ('fast', 'rclpy'):
+    raise ValueError(f"DELAY_LQR_WIRE: expected 'fast' or 'rclpy', got {WIRE!r}")
 
 
-def ground_format():
-    """Return the WireFormat of the ground accelerometer (values: (1,))."""
-    return WireFormat(messages.ground_message(0, 0.0), ('linear_acceleration.x',))
+def _format(build, template_values, fields, width, wire=None):
+    template = build(0, template_values)
+    if (wire or WIRE) == 'rclpy':
+        return RclpyFormat(build, type(template), width)
+    return WireFormat(template, fields)
+
+
+def state_format(n, wire=None):
+    """Return the format of the state of an n-story building (values: Z, (2n,)).
+
+    ``wire`` ('fast' or 'rclpy') overrides :data:`WIRE`, as in every ``*_format``.
+    """
+    return _format(messages.state_message, np.zeros(2 * n), ('position', 'velocity'), 2 * n,
+                   wire)
+
+
+def force_format(r, wire=None):
+    """Return the format of an actuator force message of r actuators (values: (r,))."""
+    return _format(messages.force_message, np.zeros(r), ('effort',), r, wire)
+
+
+def floor_acceleration_format(n, wire=None):
+    """Return the format of the floor accelerations of n floors (values: (n,))."""
+    return _format(messages.floor_acceleration_message, np.zeros(n), ('effort',), n, wire)
+
+
+def ground_format(wire=None):
+    """Return the format of the ground accelerometer (values: (1,))."""
+    return _format(lambda t, v: messages.ground_message(t, v[0]), (0.0,),
+                   ('linear_acceleration.x',), 1, wire)
