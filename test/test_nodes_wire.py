@@ -1,5 +1,7 @@
 """The serialized loop messages: wire.WireFormat against rclpy's own (de)serialization."""
 
+import struct
+
 import numpy as np
 import pytest
 
@@ -177,6 +179,93 @@ def test_decode_many_and_checked_stamp_agree_with_decode():
             assert stamp == single[0]
             np.testing.assert_array_equal(row, single[1])
     assert decoded.tolist() == [True] * 5 + [False, False, False]
+
+
+class Cdr:
+    """Little-endian CDR written by hand (the OMG rules), padding as zeros and remembered."""
+
+    def __init__(self):
+        self.data, self.padding = bytearray(b'\x00\x01\x00\x00'), set()
+
+    def put(self, code, *values):
+        size = struct.calcsize(code)
+        while (len(self.data) - 4) % size:
+            self.padding.add(len(self.data))
+            self.data.append(0)
+        self.data += struct.pack(f'<{len(values)}{code}', *values)
+
+    def string(self, text):
+        self.put('I', len(text) + 1)
+        self.data += text.encode() + b'\0'
+
+    def header(self, header):
+        self.put('i', header.stamp.sec)
+        self.put('I', header.stamp.nanosec)
+        self.string(header.frame_id)
+
+    def sequence(self, values, write):
+        self.put('I', len(values))
+        for value in values:
+            write(value)
+
+
+def cdr(msg):
+    """Return (bytes, padding offsets) of a JointState or an Imu, serialized by hand."""
+    out = Cdr()
+    out.header(msg.header)
+    if isinstance(msg, JointState):
+        out.sequence(msg.name, out.string)
+        for field in (msg.position, msg.velocity, msg.effort):
+            out.sequence(field, lambda v: out.put('d', v))
+    else:
+        for vector, covariance in ((msg.orientation, msg.orientation_covariance),
+                                   (msg.angular_velocity, msg.angular_velocity_covariance),
+                                   (msg.linear_acceleration, msg.linear_acceleration_covariance)):
+            out.put('d', *[getattr(vector, axis) for axis in 'xyzw' if hasattr(vector, axis)])
+            out.put('d', *covariance)
+    return bytes(out.data), out.padding
+
+
+def kinds():
+    """(name, format factory (wire) -> format, message builder, message reader, width)."""
+    cases = []
+    for n in (1, 2, 3, 10):
+        cases += [
+            (f'state{n}', lambda w, n=n: wire.state_format(n, w), messages.state_message,
+             lambda m, n=n: messages.read_state(m, n), 2 * n),
+            (f'accel{n}', lambda w, n=n: wire.floor_acceleration_format(n, w),
+             messages.floor_acceleration_message,
+             lambda m, n=n: messages.read_floor_acceleration(m, n), n),
+            (f'force{n}', lambda w, n=n: wire.force_format(n, w), messages.force_message,
+             lambda m, n=n: messages.read_force(m, n), n)]
+    cases.append(('ground', wire.ground_format, lambda t, v: messages.ground_message(t, v[0]),
+                  messages.read_ground, 1))
+    return cases
+
+
+KINDS = kinds()
+
+
+@pytest.mark.parametrize('name, factory, build, read, width', KINDS, ids=[k[0] for k in KINDS])
+def test_both_wire_formats_give_the_bytes_of_cdr_by_hand(name, factory, build, read, width):
+    values = np.linspace(-2.5, 1e-3, width) * 7.0
+    expected, padding = cdr(build(STAMP, values))
+    fast, slow = factory('fast'), factory('rclpy')
+    assert isinstance(fast, wire.WireFormat) and isinstance(slow, wire.RclpyFormat)
+    # The hand-written layout: every byte, the padding as zeros.
+    assert fast.encode(STAMP, values) == expected
+    # rclpy's serializer: every byte but the padding it leaves as it finds it (and the few
+    # bytes its buffer can run past the message).
+    data = slow.encode(STAMP, values)
+    assert len(data) >= len(expected)
+    assert [b for i, b in enumerate(data[:len(expected)]) if i not in padding] == [
+        b for i, b in enumerate(expected) if i not in padding]
+    # Each reads what the other wrote, the same stamp and values.
+    for writer, reader in ((fast, slow), (slow, fast)):
+        stamp, got = reader.reader(read)(writer.encode(STAMP, values))
+        assert stamp == STAMP
+        np.testing.assert_array_equal(got, values)
+    assert slow.stamp(slow.restamp(data, STAMP + 7)) == STAMP + 7
 
 
 class Quiet:

@@ -411,9 +411,10 @@ class RclpyFormat:
         return None
 
     def reader(self, read):
-        """Return ``reader(data) -> (stamp [ns], values)`` of the deserialized message.
+        """Return a reader of serialized messages: ``read`` of the deserialized message.
 
-        As :meth:`WireFormat.reader`, ``read`` the ``messages.read_*`` function.
+        As :meth:`WireFormat.reader`: ``read`` a ``messages.read_*`` function, the reader
+        ``reader(data) -> (stamp [ns], values)``.
         """
         return _deserializing(read, self.msg_type)
 
