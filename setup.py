@@ -45,7 +45,7 @@ setup(
     entry_points={
         'console_scripts': [
             'delay-lqr = delay_lqr_ros.cli:main',
-            'plant = delay_lqr_ros.nodes.plant:main',
+            'plant = delay_lqr_ros.nodes.plant.node:main',
             'controller = delay_lqr_ros.nodes.controller:main',
             'delay = delay_lqr_ros.nodes.delay:main',
             'recorder = delay_lqr_ros.nodes.recorder.node:main',

@@ -24,7 +24,7 @@ from delay_lqr_ros.core.discretization import NS_PER_S, seconds_to_ns
 from delay_lqr_ros.nodes import topics, wire
 from delay_lqr_ros.nodes.messages import (
     clock_message, force_message, set_stamp, stamp_ns, state_message)
-from delay_lqr_ros.nodes.plant_params import DEFAULT_CLOCK_PERIOD
+from delay_lqr_ros.nodes.plant.params import DEFAULT_CLOCK_PERIOD
 
 
 IN_PROCESS_SETTLE = 0.05

@@ -29,8 +29,8 @@ from .nodes.delay_params import DELAY_SPECS
 from .nodes.executor import make_executor
 from .nodes.faults import PeerTimeoutError
 from .nodes.parameters import defaults
-from .nodes.plant_params import PLANT_SPECS
-from .nodes.plant import PlantNode
+from .nodes.plant.params import PLANT_SPECS
+from .nodes.plant.node import PlantNode
 from .nodes.recorder.log import EpisodeResult
 from .nodes.recorder.node import RecorderNode
 from .nodes.recorder.params import RECORDER_SPECS

@@ -29,8 +29,8 @@ from delay_lqr_ros.nodes.controller import ControllerNode  # noqa: E402
 from delay_lqr_ros.nodes.controller_params import CONTROLLER_SPECS  # noqa: E402
 from delay_lqr_ros.nodes.delay import DelayNode  # noqa: E402
 from delay_lqr_ros.nodes.delay_params import DELAY_SPECS  # noqa: E402
-from delay_lqr_ros.nodes.plant import PlantNode  # noqa: E402
-from delay_lqr_ros.nodes.plant_params import PLANT_SPECS  # noqa: E402
+from delay_lqr_ros.nodes.plant.node import PlantNode  # noqa: E402
+from delay_lqr_ros.nodes.plant.params import PLANT_SPECS  # noqa: E402
 from delay_lqr_ros.nodes.recorder.node import RecorderNode  # noqa: E402
 from delay_lqr_ros.nodes.recorder.params import RECORDER_SPECS  # noqa: E402
 

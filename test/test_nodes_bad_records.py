@@ -22,7 +22,7 @@ require_rclpy()
 from rclpy.parameter import Parameter  # noqa: E402
 
 from delay_lqr_ros import cli  # noqa: E402
-from delay_lqr_ros.nodes.plant import PlantNode  # noqa: E402
+from delay_lqr_ros.nodes.plant.node import PlantNode  # noqa: E402
 
 G = 9.80665
 T = 0.002

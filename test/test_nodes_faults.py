@@ -29,13 +29,14 @@ from delay_lqr_ros.core.ground_motion import episode_ground  # noqa: E402
 from delay_lqr_ros.core.lqr import design_gain  # noqa: E402
 from delay_lqr_ros.core.simulation import simulate  # noqa: E402
 from delay_lqr_ros.harness import Episode, PeerTimeoutError, run_episode  # noqa: E402
-from delay_lqr_ros.nodes import plant_lockstep, topics  # noqa: E402
+from delay_lqr_ros.nodes import topics  # noqa: E402
+from delay_lqr_ros.nodes.plant import lockstep as plant_lockstep  # noqa: E402
 from delay_lqr_ros.nodes.controller import ControllerNode  # noqa: E402
 from delay_lqr_ros.nodes.delay import DelayNode  # noqa: E402
 from delay_lqr_ros.nodes.executor import make_executor  # noqa: E402
 from delay_lqr_ros.nodes.faults import THROTTLE  # noqa: E402
 from delay_lqr_ros.nodes.messages import force_message, state_message  # noqa: E402
-from delay_lqr_ros.nodes.plant import PlantNode  # noqa: E402
+from delay_lqr_ros.nodes.plant.node import PlantNode  # noqa: E402
 from delay_lqr_ros.nodes.recorder.files import SUMMARY_FILE  # noqa: E402
 
 T_NS = 2_000_000

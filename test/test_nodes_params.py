@@ -17,7 +17,7 @@ from delay_lqr_ros.nodes import parameters as params  # noqa: E402
 from delay_lqr_ros.nodes.controller_params import (  # noqa: E402
     check_controller, CONTROLLER_SPECS, flat_weight)
 from delay_lqr_ros.nodes.delay_params import check_delay, DELAY_SPECS  # noqa: E402
-from delay_lqr_ros.nodes.plant_params import check_plant, PLANT_SPECS  # noqa: E402
+from delay_lqr_ros.nodes.plant.params import check_plant, PLANT_SPECS  # noqa: E402
 from delay_lqr_ros.nodes.recorder.params import RECORDER_SPECS  # noqa: E402
 
 SPECS = {spec.name: spec for spec in (

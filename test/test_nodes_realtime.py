@@ -51,7 +51,7 @@ from delay_lqr_ros.core.stability import closed_loop_matrix  # noqa: E402
 from delay_lqr_ros.harness import Episode, node_parameters, run_episode  # noqa: E402
 from delay_lqr_ros.nodes import parameters as params  # noqa: E402
 from delay_lqr_ros.nodes.delay_params import check_delay, DELAY_SPECS  # noqa: E402
-from delay_lqr_ros.nodes.plant_params import check_plant, PLANT_SPECS  # noqa: E402
+from delay_lqr_ros.nodes.plant.params import check_plant, PLANT_SPECS  # noqa: E402
 from delay_lqr_ros.nodes.controller import ControllerNode  # noqa: E402
 from delay_lqr_ros.nodes.schedule import RELEASE_MARGIN, RESOLUTION_NS  # noqa: E402
 

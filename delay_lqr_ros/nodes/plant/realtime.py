@@ -15,12 +15,12 @@ release-to-arrival latency and the watchdog's gaps.
 
 from rclpy.clock import Clock, ClockType
 
-from . import topics
-from .plant_stepper import Stepper
-from .schedule import ForceTimeline, RESOLUTION_NS
-from .timing import period_timing, spread
-from ..core.discretization import seconds_to_ns
-from ..core.simulation import saturate
+from .. import topics
+from .stepper import Stepper
+from ..schedule import ForceTimeline, RESOLUTION_NS
+from ..timing import period_timing, spread
+from ...core.discretization import seconds_to_ns
+from ...core.simulation import saturate
 
 FUTURE_TOLERANCE_NS = 1_000_000
 """A force that arrives more than this before its release stamp is reported

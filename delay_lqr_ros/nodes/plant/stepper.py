@@ -1,8 +1,8 @@
 """What the plant's two steppers share: one episode's building, state and sample index.
 
 :class:`~.plant.PlantNode` keeps the topics, parameters and start-up; a
-stepper (:class:`~.plant_lockstep.LockstepStepper` or
-:class:`~.plant_realtime.RealtimeStepper`) runs the samples of the episode:
+stepper (:class:`~.lockstep.LockstepStepper` or
+:class:`~.realtime.RealtimeStepper`) runs the samples of the episode:
 
 ``start()``
     the episode starts (the peers are matched);
@@ -18,10 +18,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .messages import read_force
-from .wire import floor_acceleration_format, force_format, ground_format, state_format
-from ..core.discretization import SampleIntegrator
-from ..core.simulation import is_diverged, saturate
+from ..messages import read_force
+from ..wire import floor_acceleration_format, force_format, ground_format, state_format
+from ...core.discretization import SampleIntegrator
+from ...core.simulation import is_diverged, saturate
 
 
 @dataclass(frozen=True)
@@ -42,7 +42,7 @@ class Stepper:
     ----------
     node : rclpy.node.Node
         The plant node (its logger and timers).
-    config : plant_params.PlantConfig
+    config : params.PlantConfig
         Validated configuration.
     outputs : PlantOutputs
     end : callable

@@ -14,11 +14,11 @@ answer, or beyond :data:`PENDING_LIMIT` forces held, is dropped and counted.
 
 from rosgraph_msgs.msg import Clock as ClockMsg
 
-from . import topics
-from .faults import MONOTONIC
-from .plant_stepper import Stepper
-from ..core.discretization import NS_PER_S, seconds_to_ns
-from ..core.force_schedule import ForceQueue
+from .. import topics
+from ..faults import MONOTONIC
+from .stepper import Stepper
+from ...core.discretization import NS_PER_S, seconds_to_ns
+from ...core.force_schedule import ForceQueue
 
 PENDING_LIMIT = 10_000
 """Most forces the lockstep plant holds for later samples (at T = 2 ms, delays up to 20 s);

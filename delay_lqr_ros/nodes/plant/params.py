@@ -4,12 +4,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .common_params import check_common, Common, COMMON_SPECS, MODE_SPEC
-from .parameters import (
+from ..common_params import check_common, Common, COMMON_SPECS, MODE_SPEC
+from ..parameters import (
     BEFORE_EPISODE, BOOL, DOUBLE, FromSetup, READ_ONLY, Spec, STRING)
-from .schedule import WATCHDOG_ACTIONS
-from ..core.ground_motion import bundled_records
-from ..core.setup_check import MAX_PGA_G
+from ..schedule import WATCHDOG_ACTIONS
+from ...core.ground_motion import bundled_records
+from ...core.setup_check import MAX_PGA_G
 
 DEFAULT_CLOCK_PERIOD = 0.01
 """Default of ``clock_period`` [s of sim time]: /clock at 100 Hz of sim time."""

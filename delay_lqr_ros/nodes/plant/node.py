@@ -1,16 +1,16 @@
 """The plant node: the shear building under the ground motion, integrated exactly.
 
 Its two time bases are two steppers behind one interface (see
-:mod:`.plant_stepper`): :class:`.plant_lockstep.LockstepStepper` (lockstep sim
+:mod:`.stepper`): :class:`.lockstep.LockstepStepper` (lockstep sim
 time: the plant owns the clock and completes sample k once the force answering
-Z(k) is in) and :class:`.plant_realtime.RealtimeStepper` (``mode: realtime``:
+Z(k) is in) and :class:`.realtime.RealtimeStepper` (``mode: realtime``:
 one sample per tick of the wall clock).  The node keeps the topics, the
 parameters and the start-up.  After N = duration / T samples, or when the
 response diverges, it publishes ``episode_end``.  The plant never knows the
 actuator delay.
 
 Faults (see :mod:`.faults`): a force the plant cannot use (malformed, or one
-:mod:`.plant_lockstep` refuses) is dropped and counted; in lockstep the plant
+:mod:`.lockstep` refuses) is dropped and counted; in lockstep the plant
 then goes on waiting.  Peers not found within ``startup_timeout``, or
 (lockstep) no force answering a state within ``peer_timeout``, end the episode
 with reason 'startup_timeout' or 'peer_timeout' and a one-line ``error`` that
@@ -27,15 +27,15 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import String
 
-from . import topics
-from .executor import spin_node
-from .faults import InputGuard
-from .common_params import REALTIME
-from .parameters import ParameterSet
-from .plant_lockstep import LockstepStepper
-from .plant_params import check_plant, GROUND_PARAMETERS, PLANT_SPECS
-from .plant_realtime import RealtimeStepper
-from .plant_stepper import PlantOutputs
+from .. import topics
+from ..executor import spin_node
+from ..faults import InputGuard
+from ..common_params import REALTIME
+from ..parameters import ParameterSet
+from .lockstep import LockstepStepper
+from .params import check_plant, GROUND_PARAMETERS, PLANT_SPECS
+from .realtime import RealtimeStepper
+from .stepper import PlantOutputs
 
 STARTUP_POLL = 0.02
 """Period [s, wall clock] at which the plant looks for its peers before starting."""
