@@ -38,7 +38,7 @@ def main():
         delay = periods * setup.sample_period
 
         def synthesize(method):
-            return design_gain(setup.building, setup.sample_period, setup.q, setup.r, delay,
+            return design_gain(setup.building, setup.sample_period, setup.Q, setup.R, delay,
                                method)
         t_fast, fast = best_time(lambda: synthesize('predictor'), args.repeat)
         t_slow, slow = best_time(lambda: synthesize('dare'), args.repeat)

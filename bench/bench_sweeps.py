@@ -67,7 +67,7 @@ def main():
         start = time.perf_counter()
         with blas_single_threaded():
             design_delays = [delays[i] for i in picked] if matched else [0.0]
-            designs = design_gains(setup.building, setup.sample_period, setup.q, setup.r,
+            designs = design_gains(setup.building, setup.sample_period, setup.Q, setup.R,
                                    design_delays)
             single = [simulate(setup.building, setup.sample_period, ground,
                                designs[j] if matched else designs[0], delays[i]).peaks()

@@ -117,7 +117,7 @@ def run_loop_in_process(full, kind, sim_time, spec, stall, timeout,
 def reference_peaks(setup):
     """Return the core simulation's peaks for a set-up (what the stack must reproduce)."""
     ground = episode_ground(setup.record, setup.pga_g, setup.duration, setup.sample_period)
-    design = design_gain(setup.building, setup.sample_period, setup.q, setup.r,
+    design = design_gain(setup.building, setup.sample_period, setup.Q, setup.R,
                          setup.design_delay)
     return simulate(setup.building, setup.sample_period, ground, design, setup.delay).peaks()
 

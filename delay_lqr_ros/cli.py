@@ -223,9 +223,9 @@ def setup_from_args(args):
         if len(args.q_diag) != 2 * setup.building.n:
             raise CliError(f'--q-diag: expected {2 * setup.building.n} numbers (2n for '
                            f'{setup.building.n} stories), got {len(args.q_diag)}')
-        changes['q'] = np.diag(args.q_diag)
+        changes['Q'] = np.diag(args.q_diag)
     if args.r is not None:
-        changes['r'] = weight_matrix('--r', args.r, setup.building.r)
+        changes['R'] = weight_matrix('--r', args.r, setup.building.n_actuators)
     if getattr(args, 'delay', None) is not None:
         changes['delay'] = args.delay
     elif 'design_delay' in changes:
@@ -247,7 +247,7 @@ def _grid(setup, values, what):
 
 
 def _design(setup, method):
-    return design_gain(setup.building, setup.sample_period, setup.q, setup.r,
+    return design_gain(setup.building, setup.sample_period, setup.Q, setup.R,
                        setup.design_delay, method)
 
 
@@ -472,7 +472,7 @@ def _history(args, setup):
         header, columns = ['time_s'], [runs[0][2].time]
         for name, _, run in runs:
             header += [f'{name}_drift_{story}_cm', f'{name}_accel_{story}_cm_s2']
-            header += [f'{name}_force_{j + 1}_N' for j in range(setup.building.r)]
+            header += [f'{name}_force_{j + 1}_N' for j in range(setup.building.n_actuators)]
             columns += [100 * run.drift[:, story - 1], 100 * run.accel[:, story - 1],
                         *run.command.T]
         _write_csv(args.csv, header, np.column_stack(columns).tolist())

@@ -124,7 +124,7 @@ def _ground(setup):
 
 
 def _core_run(setup, control=True, method='predictor'):
-    design = (design_gain(setup.building, setup.sample_period, setup.q, setup.r,
+    design = (design_gain(setup.building, setup.sample_period, setup.Q, setup.R,
                           setup.design_delay, method) if control else None)
     return simulate(setup.building, setup.sample_period, _ground(setup), design, setup.delay,
                     setup.force_limit)
@@ -156,12 +156,12 @@ def tune_r(setup, target_force, method='predictor', bracket_steps=40):
     if not (math.isfinite(target_force) and target_force > 0):
         raise ExperimentError(f'target force: expected a finite number > 0 N, got '
                               f'{target_force!r}')
-    r0 = np.asarray(setup.r, dtype=float)
+    r0 = np.asarray(setup.R, dtype=float)
     cache = {}
 
     def excess(s):
         if s not in cache:
-            run = _core_run(setup.with_changes(r=r0 * math.exp(s)), method=method)
+            run = _core_run(setup.with_changes(R=r0 * math.exp(s)), method=method)
             cache[s] = run.peaks()['force_N'] - target_force
         return cache[s]
 
@@ -236,14 +236,14 @@ def table1(setup, engine='core', method='predictor'):
     for case, design_delay, delay in TABLE1_CASES:
         control = design_delay is not None
         case_setup = setup.with_changes(design_delay=design_delay or 0.0, delay=delay)
-        rows.append(TableRow(case, design_delay, delay, setup.r if control else None,
+        rows.append(TableRow(case, design_delay, delay, setup.R if control else None,
                              episode_peaks(case_setup, control, method, engine),
                              PAPER_TABLE1[case]))
     target = next(row for row in rows if row.case == DLQR_STAR_TARGET).peaks['force_N']
     no_delay = setup.with_changes(design_delay=0.0, delay=0.0)
     r_star = tune_r(no_delay, target, method)
     rows.append(TableRow(DLQR_STAR, 0.0, 0.0, r_star,
-                         episode_peaks(no_delay.with_changes(r=r_star), True, method, engine),
+                         episode_peaks(no_delay.with_changes(R=r_star), True, method, engine),
                          PAPER_TABLE1[DLQR_STAR]))
     return rows
 
@@ -309,7 +309,7 @@ def delay_sweep(setup, delays, matched, method='predictor', progress=None):
     """
     building, period = setup.building, setup.sample_period
     design_delays = list(delays) if matched else [setup.design_delay]
-    designs = design_gains(building, period, setup.q, setup.r, design_delays, method)
+    designs = design_gains(building, period, setup.Q, setup.R, design_delays, method)
     if not matched:
         designs = designs * len(delays)
     return simulate_many(building, period, _ground(setup), designs, delays, setup.force_limit,
@@ -331,7 +331,7 @@ def reference_peaks(setup, method='predictor'):
     dict
         ``'no control'`` and ``'DLQR'`` -> peaks dict.
     """
-    design = design_gain(setup.building, setup.sample_period, setup.q, setup.r, 0.0, method)
+    design = design_gain(setup.building, setup.sample_period, setup.Q, setup.R, 0.0, method)
     runs = simulate_many(setup.building, setup.sample_period, _ground(setup), [None, design],
                          [0.0, 0.0], setup.force_limit)
     return dict(zip(('no control', 'DLQR'), runs))
@@ -363,7 +363,7 @@ def time_histories(setup, delay=0.2, tuned=True, method='predictor'):
     label = 'DLQR, no delay'
     if tuned:
         r_star = tune_r(no_delay, compensated.peaks()['force_N'], method)
-        no_delay = no_delay.with_changes(r=r_star)
+        no_delay = no_delay.with_changes(R=r_star)
         label = f'DLQR*, no delay (R = {np.array2string(np.squeeze(r_star), precision=4)})'
     return [('no_control', 'no control', _core_run(setup, control=False)),
             ('dlqr', label, _core_run(no_delay, method=method)),
@@ -383,7 +383,7 @@ def design_margin(setup, method='predictor'):
     float
         As core.stability.delay_margin.
     """
-    designs = design_gains(setup.building, setup.sample_period, setup.q, setup.r,
+    designs = design_gains(setup.building, setup.sample_period, setup.Q, setup.R,
                            [setup.design_delay], method)
     return float(delay_margins(setup.building, setup.sample_period, designs)[0])
 
@@ -409,7 +409,7 @@ def stability_map(setup, design_delays, actual_delays, method='predictor'):
         none within 1 s).
     """
     building, period = setup.building, setup.sample_period
-    designs = design_gains(building, period, setup.q, setup.r, design_delays, method)
+    designs = design_gains(building, period, setup.Q, setup.R, design_delays, method)
     pairs = [(d, x) for d in designs for x in actual_delays]
     radius = spectral_radii(building, period, [d for d, _ in pairs], [x for _, x in pairs])
     return (radius.reshape(len(designs), len(actual_delays)),

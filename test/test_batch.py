@@ -15,7 +15,7 @@ T = 0.002
 @pytest.fixture(scope='module')
 def design(setup):
     def make(delay):
-        return design_gain(setup.building, T, setup.q, setup.r, delay)
+        return design_gain(setup.building, T, setup.Q, setup.R, delay)
     return make
 
 
@@ -95,9 +95,9 @@ def test_spectral_radii_and_margins_equal_the_single_functions(setup, design):
 
 
 def test_design_gains_equal_design_gain(setup):
-    designs = design_gains(setup.building, T, setup.q, setup.r, [0.0, 0.0031])
+    designs = design_gains(setup.building, T, setup.Q, setup.R, [0.0, 0.0031])
     for d, delay in zip(designs, [0.0, 0.0031]):
-        reference = design_gain(setup.building, T, setup.q, setup.r, delay)
+        reference = design_gain(setup.building, T, setup.Q, setup.R, delay)
         assert (d.l, d.mbar) == (reference.l, reference.mbar)
         np.testing.assert_array_equal(d.gain, reference.gain)
 

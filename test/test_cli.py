@@ -29,7 +29,7 @@ def test_gain_json_is_the_full_augmented_row(capsys):
     gain = np.array(result['L'])
     assert gain.shape == (1, 6 + 100)
     setup = load_setup()
-    d = design_gain(setup.building, 0.002, setup.q, setup.r, 0.199, method='dare')
+    d = design_gain(setup.building, 0.002, setup.Q, setup.R, 0.199, method='dare')
     assert np.max(np.abs(gain - d.gain)) < 1e-8 * np.max(np.abs(gain))
 
 
@@ -45,7 +45,7 @@ def test_gain_options_change_the_gain(capsys):
 def test_margin_json(capsys):
     margin = run_json(capsys, 'margin')['margin_s']
     setup = load_setup()
-    d0 = design_gain(setup.building, 0.002, setup.q, setup.r, 0.0)
+    d0 = design_gain(setup.building, 0.002, setup.Q, setup.R, 0.0)
     assert spectral_radius(setup.building, 0.002, d0, margin) < 1
     assert spectral_radius(setup.building, 0.002, d0, margin + 2e-6) > 1
 

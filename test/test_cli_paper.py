@@ -46,7 +46,7 @@ def table_files(tmp_path_factory):
 def direct_peaks_cm(setup, design_delay, delay, duration=8.0, r=None):
     ground = episode_ground(setup.record, setup.pga_g, duration, T)
     design = None if design_delay is None else design_gain(
-        setup.building, T, setup.q, setup.r if r is None else np.array(r), design_delay)
+        setup.building, T, setup.Q, setup.R if r is None else np.array(r), design_delay)
     peaks = simulate(setup.building, T, ground, design, delay).peaks()
     return {'drift_cm': [100 * v for v in peaks['drift_m']],
             'accel_cm_s2': [100 * v for v in peaks['accel_m_s2']],
@@ -120,7 +120,7 @@ def test_fixed_sweep_marks_the_delays_beyond_the_margin_unstable(setup, tmp_path
     rows = run_json('sweep', '--to', '0.008', '--count', '9')
     delays = np.array([row['delay_s'] for row in rows])
     np.testing.assert_allclose(delays, np.linspace(0, 0.008, 9))
-    margin = delay_margin(setup.building, T, design_gain(setup.building, T, setup.q, setup.r,
+    margin = delay_margin(setup.building, T, design_gain(setup.building, T, setup.Q, setup.R,
                                                          0.0))
     assert [row['peaks']['stable'] for row in rows] == (delays < margin).tolist()
     assert_same_peaks(rows[2]['peaks'], direct_peaks_cm(setup, 0.0, 0.002))
@@ -164,7 +164,7 @@ def test_map_json_plot_and_csv(setup, tmp_path):
                       '0.006', '4', '--plot', str(plot), '--csv', str(table))
     radius = np.array(result['spectral_radius'])
     assert radius.shape == (3, 4)
-    design = design_gain(setup.building, T, setup.q, setup.r, 0.002)
+    design = design_gain(setup.building, T, setup.Q, setup.R, 0.002)
     assert radius[1, 3] == spectral_radius(setup.building, T, design, 0.006)
     assert result['margin_s'][1] == delay_margin(setup.building, T, design)
     assert plot.read_bytes().startswith(PNG_MAGIC)

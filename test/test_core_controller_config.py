@@ -18,7 +18,7 @@ def test_law_uses_its_own_past_commands():
 
 
 def test_retune_keeps_the_issued_history():
-    law = DelayCompensatedLaw(Design(0.0, 0, 0.0, np.array([[1.0, 0.0]])), 2, 1, capacity=3)
+    law = DelayCompensatedLaw(Design(0.0, 0, 0.0, np.array([[1.0, 0.0]])), 2, 1, max_l=3)
     issued = [law.command(np.array([z, 0.0]))[0] for z in (1.0, 2.0, 3.0)]
     law.retune(Design(0.006, 3, 0.0, np.array([[0.0, 0.0, 1.0, 10.0, 100.0]])))
     assert law.command(np.zeros(2))[0] == -(issued[0] + 10 * issued[1] + 100 * issued[2])
@@ -28,7 +28,7 @@ def test_law_matches_the_sum_over_its_issued_commands_past_the_buffer_length():
     # Retuning between l = 3, 5 and 1 while the buffer of 5 commands moves to its front many
     # times; the state comes as an array or as a tuple of floats (what the node passes).
     rng = np.random.default_rng(7)
-    law = DelayCompensatedLaw(Design(0.0, 0, 0.0, rng.normal(size=(2, 4))), 4, 2, capacity=5)
+    law = DelayCompensatedLaw(Design(0.0, 0, 0.0, rng.normal(size=(2, 4))), 4, 2, max_l=5)
     issued = []
     for k in range(40):
         if k % 9 == 0:
@@ -44,7 +44,7 @@ def test_law_matches_the_sum_over_its_issued_commands_past_the_buffer_length():
 
 
 def test_law_errors():
-    law = DelayCompensatedLaw(Design(0.0, 0, 0.0, np.array([[1.0, 0.0]])), 2, 1, capacity=1)
+    law = DelayCompensatedLaw(Design(0.0, 0, 0.0, np.array([[1.0, 0.0]])), 2, 1, max_l=1)
     with pytest.raises(ControlLawError, match='state: expected 2 finite values'):
         law.command(np.array([np.nan, 0.0]))
     with pytest.raises(ControlLawError, match='state: expected 2 finite values'):
@@ -64,8 +64,8 @@ def test_default_setup_is_the_paper():
     assert default_config_path().is_file()
     assert setup.building.n == 3 and setup.building.actuator_stories == (1,)
     assert setup.sample_period == 0.002 and setup.n_samples == 4000
-    np.testing.assert_array_equal(np.diag(setup.q), [1e5, 1e4, 1e3, 1, 1, 1])
-    assert setup.r[0, 0] == 1.806e-10 and setup.pga_g == 0.12 and setup.duration == 8.0
+    np.testing.assert_array_equal(np.diag(setup.Q), [1e5, 1e4, 1e3, 1, 1, 1])
+    assert setup.R[0, 0] == 1.806e-10 and setup.pga_g == 0.12 and setup.duration == 8.0
 
 
 @pytest.mark.parametrize('prefix', ['', '/', '/**/'])
@@ -80,7 +80,7 @@ def test_setup_from_a_users_file(tmp_path, prefix):
         f'    design_delay: 0.05\n{prefix}delay:\n  ros__parameters:\n    delay: 0.05\n')
     setup = load_setup(path)
     assert setup.building.masses == (2000.0, 1000.0)
-    np.testing.assert_array_equal(setup.q, np.eye(4))
+    np.testing.assert_array_equal(setup.Q, np.eye(4))
     assert (setup.sample_period, setup.design_delay, setup.delay) == (0.005, 0.05, 0.05)
     assert setup.record == 'elcentro_1940_ns'
 

@@ -25,7 +25,7 @@ def riccati_iteration(f, g, q, r, steps=200000):
 
 
 def test_no_delay_gain_matches_paper(setup):
-    design = design_gain(setup.building, setup.sample_period, setup.q, setup.r, 0.0)
+    design = design_gain(setup.building, setup.sample_period, setup.Q, setup.R, 0.0)
     assert design.l == 0 and design.gain.shape == (1, 6)
     # The paper prints four decimals and its model differs slightly: 0.5 % of the largest entry.
     assert np.max(np.abs(design.gain[0] - PAPER_GAIN)) < 0.005 * np.max(np.abs(PAPER_GAIN))
@@ -34,8 +34,8 @@ def test_no_delay_gain_matches_paper(setup):
 def test_dare_gain_equals_riccati_iteration(setup):
     a, b, _ = setup.building.state_space()
     f, g, _ = discretize(a, b, setup.sample_period)
-    k, _ = dlqr(f, g, setup.q, setup.r)
-    np.testing.assert_allclose(k, riccati_iteration(f, g, setup.q, setup.r), rtol=1e-6)
+    k, _ = dlqr(f, g, setup.Q, setup.R)
+    np.testing.assert_allclose(k, riccati_iteration(f, g, setup.Q, setup.R), rtol=1e-6)
 
 
 def two_actuator_building():
@@ -47,12 +47,12 @@ def two_actuator_building():
 @pytest.mark.parametrize('two_actuators', [False, True])
 def test_predictor_equals_augmented_dare(setup, periods, mbar, two_actuators):
     building = two_actuator_building() if two_actuators else setup.building
-    r = np.diag([1.806e-10] * building.r)
+    r = np.diag([1.806e-10] * building.n_actuators)
     delay = periods * setup.sample_period - mbar
-    fast = design_gain(building, setup.sample_period, setup.q, r, delay, method='predictor')
-    slow = design_gain(building, setup.sample_period, setup.q, r, delay, method='dare')
+    fast = design_gain(building, setup.sample_period, setup.Q, r, delay, method='predictor')
+    slow = design_gain(building, setup.sample_period, setup.Q, r, delay, method='dare')
     assert (fast.l, slow.l) == (periods, periods)
-    assert fast.gain.shape == (building.r, 6 + periods * building.r)
+    assert fast.gain.shape == (building.n_actuators, 6 + periods * building.n_actuators)
     assert np.max(np.abs(fast.gain - slow.gain)) <= 1e-8 * np.max(np.abs(slow.gain))
 
 
@@ -60,9 +60,9 @@ def test_whole_period_predictor_is_dlqr_on_the_predicted_state(setup):
     """With mbar = 0, L1 = K0 F^l and L_{j+2} = K0 F^(l-1-j) G (the closed form)."""
     a, b, _ = setup.building.state_space()
     f, g, _ = discretize(a, b, setup.sample_period)
-    k0, _ = dlqr(f, g, setup.q, setup.r)
+    k0, _ = dlqr(f, g, setup.Q, setup.R)
     periods = 7
-    gain = design_gain(setup.building, setup.sample_period, setup.q, setup.r,
+    gain = design_gain(setup.building, setup.sample_period, setup.Q, setup.R,
                        periods * setup.sample_period).gain
     scale = np.max(np.abs(gain))
     assert np.max(np.abs(gain[:, :6] - k0 @ np.linalg.matrix_power(f, periods))) < 1e-8 * scale
@@ -124,4 +124,4 @@ def test_unknown_method_is_refused(setup):
     with pytest.raises(WeightError, match='method: expected one of'):
         a, b, _ = setup.building.state_space()
         f, ga, gb = discretize(a, b, 0.002)
-        delayed_lqr_gain(f, ga, gb, 1, setup.q, setup.r, method='magic')
+        delayed_lqr_gain(f, ga, gb, 1, setup.Q, setup.R, method='magic')

@@ -34,7 +34,7 @@ def test_the_paper_set_up_passes(setup):
     ({'force_limit': -5.0}, 'force_limit: expected a value in [0, inf], got -5'),
     ({'force_limit': np.inf}, 'force_limit: expected a finite number, got inf'),
     ({'record': ''}, "record: expected a bundled record name or a file path, got ''"),
-    ({'r': np.zeros((1, 1))}, 'R: must be positive definite'),
+    ({'R': np.zeros((1, 1))}, 'R: must be positive definite'),
 ])
 def test_a_field_out_of_its_limits_is_named_with_expected_and_actual(setup, changes, reason):
     with pytest.raises(ValueError) as error:
@@ -52,7 +52,7 @@ def test_the_ground_and_gain_are_those_of_the_core_and_remembered(setup, tmp_pat
     first = check_setup(changed, ground=True, method='predictor')
     np.testing.assert_array_equal(
         first.ground, episode_ground(setup.record, 0.3, 1.0, setup.sample_period))
-    expected = design_gain(setup.building, setup.sample_period, setup.q, setup.r, 0.159)
+    expected = design_gain(setup.building, setup.sample_period, setup.Q, setup.R, 0.159)
     assert first.design.l == expected.l == 80
     np.testing.assert_array_equal(first.design.gain, expected.gain)
     # The same fields: nothing is loaded or designed again (the very same objects).

@@ -47,7 +47,7 @@ def fine_step_closed_loop(setup, ground, design, delay, substeps=10):
     """Run the closed loop with the plant stepped at T/10 and the force switched on that grid."""
     building, T = setup.building, setup.sample_period
     a, b, e = building.state_space()
-    n, r = 2 * building.n, building.r
+    n, r = 2 * building.n, building.n_actuators
     h = T / substeps
     block = np.zeros((n + r + 2, n + r + 2))
     block[:n, :n], block[:n, n:n + r], block[:n, n + r] = a, b, e
@@ -72,7 +72,7 @@ def fine_step_closed_loop(setup, ground, design, delay, substeps=10):
 
 @pytest.mark.parametrize('delay', [0.159, 0.0034])
 def test_fractional_delay_equals_fine_step(setup, ground, delay):
-    d = design_gain(setup.building, setup.sample_period, setup.q, setup.r, delay)
+    d = design_gain(setup.building, setup.sample_period, setup.Q, setup.R, delay)
     result = simulate(setup.building, setup.sample_period, ground, d, delay)
     drift, issued = fine_step_closed_loop(setup, ground, d, delay)
     scale = np.max(np.abs(issued))
@@ -84,7 +84,7 @@ def test_fractional_delay_equals_fine_step(setup, ground, delay):
 @pytest.mark.parametrize('delay', [0.16, 0.2, 0.159, 0.199])
 def test_compensated_designs_are_stable_and_reduce_story_1_drift(setup, ground, delay):
     uncontrolled = simulate(setup.building, setup.sample_period, ground).peaks()
-    d = design_gain(setup.building, setup.sample_period, setup.q, setup.r, delay)
+    d = design_gain(setup.building, setup.sample_period, setup.Q, setup.R, delay)
     controlled = simulate(setup.building, setup.sample_period, ground, d, delay)
     assert controlled.stable and controlled.diverged_at is None
     assert controlled.spectral_radius < 1
@@ -92,13 +92,13 @@ def test_compensated_designs_are_stable_and_reduce_story_1_drift(setup, ground, 
 
 
 def test_no_delay_design_with_6_ms_is_unstable(setup, ground):
-    d0 = design_gain(setup.building, setup.sample_period, setup.q, setup.r, 0.0)
+    d0 = design_gain(setup.building, setup.sample_period, setup.Q, setup.R, 0.0)
     assert simulate(setup.building, setup.sample_period, ground, d0, 0.004).stable
     assert not simulate(setup.building, setup.sample_period, ground, d0, 0.006).stable
 
 
 def test_divergence_is_reported_not_overflowed(setup, ground):
-    d0 = design_gain(setup.building, setup.sample_period, setup.q, setup.r, 0.0)
+    d0 = design_gain(setup.building, setup.sample_period, setup.Q, setup.R, 0.0)
     result = simulate(setup.building, setup.sample_period, ground, d0, 0.02)
     assert not result.stable and result.diverged_at is not None
     assert result.drift.shape[0] == result.diverged_at
@@ -107,7 +107,7 @@ def test_divergence_is_reported_not_overflowed(setup, ground):
 
 
 def test_force_limit_saturates_the_applied_force(setup, ground):
-    d0 = design_gain(setup.building, setup.sample_period, setup.q, setup.r, 0.0)
+    d0 = design_gain(setup.building, setup.sample_period, setup.Q, setup.R, 0.0)
     free = simulate(setup.building, setup.sample_period, ground, d0)
     limited = simulate(setup.building, setup.sample_period, ground, d0, force_limit=1000.0)
     assert np.max(np.abs(free.applied)) > 1000.0
@@ -116,7 +116,7 @@ def test_force_limit_saturates_the_applied_force(setup, ground):
 
 
 def test_applied_force_is_the_delayed_command(setup, ground):
-    d = design_gain(setup.building, setup.sample_period, setup.q, setup.r, 0.01)
+    d = design_gain(setup.building, setup.sample_period, setup.Q, setup.R, 0.01)
     result = simulate(setup.building, setup.sample_period, ground, d, 0.01)
     np.testing.assert_array_equal(result.applied[5:], result.command[:-5])
     assert not result.applied[:5].any()

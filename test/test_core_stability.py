@@ -12,7 +12,7 @@ from delay_lqr_ros.core.stability import closed_loop_matrix, delay_margin, spect
 
 
 def design(setup, delay):
-    return design_gain(setup.building, setup.sample_period, setup.q, setup.r, delay)
+    return design_gain(setup.building, setup.sample_period, setup.Q, setup.R, delay)
 
 
 def test_no_delay_design_becomes_unstable_between_4_and_6_ms(setup):

@@ -20,7 +20,7 @@ def table(setup):
 
 def direct_peaks(setup, ground, design_delay, delay, r=None):
     design = None if design_delay is None else design_gain(
-        setup.building, T, setup.q, setup.r if r is None else r, design_delay)
+        setup.building, T, setup.Q, setup.R if r is None else r, design_delay)
     return simulate(setup.building, T, ground, design, delay).peaks()
 
 
@@ -48,7 +48,7 @@ def test_dlqr_star_has_the_peak_force_of_the_02_s_run(setup, ground, table):
     assert star.peaks['force_N'] == pytest.approx(target, rel=1e-6)
     assert star.peaks == direct_peaks(setup, ground, 0.0, 0.0, r=star.r)
     # A weaker controller than DLQR: the plain DLQR force is higher than the target.
-    assert table['DLQR'].peaks['force_N'] > target and star.r[0, 0] > setup.r[0, 0]
+    assert table['DLQR'].peaks['force_N'] > target and star.r[0, 0] > setup.R[0, 0]
 
 
 def test_fractional_and_whole_period_designs_perform_alike(table):
@@ -82,8 +82,8 @@ def test_no_delay_design_unstable_from_0006_s_on(setup):
     assert not stable[delays >= 0.006 - 1e-12].any()
     assert stable[0]
     margin = experiments.design_margin(setup)
-    assert margin == delay_margin(setup.building, T, design_gain(setup.building, T, setup.q,
-                                                                 setup.r, 0.0))
+    assert margin == delay_margin(setup.building, T, design_gain(setup.building, T, setup.Q,
+                                                                 setup.R, 0.0))
     np.testing.assert_array_equal(stable, delays < margin)
 
 
@@ -127,13 +127,13 @@ def test_time_histories_compare_equal_force_runs(setup, ground):
     assert forces[0] == 0 and forces[1] == pytest.approx(forces[2], rel=1e-6)
     compensated = runs[2][2]
     short = ground[:2001]
-    design = design_gain(setup.building, T, setup.q, setup.r, 0.2)
+    design = design_gain(setup.building, T, setup.Q, setup.R, 0.2)
     np.testing.assert_array_equal(compensated.drift,
                                   simulate(setup.building, T, short, design, 0.2).drift)
     plain = experiments.time_histories(setup.with_changes(duration=4.0), 0.2, tuned=False)
     np.testing.assert_array_equal(
         plain[1][2].command, simulate(setup.building, T, short, design_gain(
-            setup.building, T, setup.q, setup.r, 0.0), 0.0).command)
+            setup.building, T, setup.Q, setup.R, 0.0), 0.0).command)
 
 
 def test_stability_map_is_spectral_radius_and_margin(setup):
@@ -141,7 +141,7 @@ def test_stability_map_is_spectral_radius_and_margin(setup):
     radius, margin = experiments.stability_map(setup, designs, actuals)
     assert radius.shape == (2, 4) and margin.shape == (2,)
     for i, d in enumerate(designs):
-        design = design_gain(setup.building, T, setup.q, setup.r, d)
+        design = design_gain(setup.building, T, setup.Q, setup.R, d)
         for j, x in enumerate(actuals):
             assert radius[i, j] == spectral_radius(setup.building, T, design, x)
         assert margin[i] == delay_margin(setup.building, T, design)

@@ -231,12 +231,12 @@ def test_episode_longer_than_the_record_is_zero_after_it():
     (dict(duration=0.2005), r'episode duration: expected a multiple of the sample period '
                             r'T=0.002 s, got 0.2005 s'),
     (dict(duration=0.0), r'episode duration \[s\]: expected a finite number > 0'),
-    (dict(T=0.0), r'sample period T \[s\]: expected a finite number > 0'),
+    (dict(sample_period=0.0), r'sample period T \[s\]: expected a finite number > 0'),
     (dict(pga_g=0.0), r'pga_g \[g\]: expected a finite number > 0'),
     (dict(record='no_such_quake'), r"unknown ground motion 'no_such_quake'"),
 ])
 def test_episode_rejects_bad_requests(kwargs, message):
-    args = dict(record='elcentro_1940_ns', pga_g=0.12, duration=8.0, T=0.002)
+    args = dict(record='elcentro_1940_ns', pga_g=0.12, duration=8.0, sample_period=0.002)
     args.update(kwargs)
     with pytest.raises(GroundMotionError, match=message):
         episode_ground(**args)

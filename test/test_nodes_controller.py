@@ -58,7 +58,7 @@ def test_command_is_the_gain_times_the_state_stamped_with_it(loop):
     setup = load_setup()
     z = np.array([1e-3, -2e-3, 5e-4, 0.01, 0.02, -0.03])
     [(stamp, u)] = exchange(123_456_000, z)
-    gain = design_gain(setup.building, setup.sample_period, setup.q, setup.r, 0.0).gain
+    gain = design_gain(setup.building, setup.sample_period, setup.Q, setup.R, 0.0).gain
     assert stamp == 123_456_000
     np.testing.assert_allclose(u, -gain @ z, rtol=1e-12)
 

@@ -104,7 +104,7 @@ def test_controller_drops_malformed_states_and_answers_the_others(ros_context, b
                 state(0), state(2)):
         states.publish(msg)
     spin_until(executor, lambda: len(answers) >= 3, settle=0.2)
-    gain = design_gain(setup.building, setup.sample_period, setup.q, setup.r, 0.0).gain
+    gain = design_gain(setup.building, setup.sample_period, setup.Q, setup.R, 0.0).gain
     assert [stamp for stamp, _ in answers] == [0, T_NS, 2 * T_NS]
     for _, u in answers:
         np.testing.assert_allclose(u, -gain @ z, rtol=1e-12)
@@ -200,7 +200,7 @@ def test_malformed_messages_are_dropped_and_counted_in_the_results(setup, tmp_pa
         episode.add_node(Rogue(episode, at=100))
         result = episode.run()
     ground = episode_ground(setup.record, setup.pga_g, setup.duration, setup.sample_period)
-    design = design_gain(setup.building, setup.sample_period, setup.q, setup.r, 0.01)
+    design = design_gain(setup.building, setup.sample_period, setup.Q, setup.R, 0.01)
     ref = simulate(setup.building, setup.sample_period, ground, design, 0.01)
     assert result.reason == 'completed' and result.samples == 200
     np.testing.assert_allclose(result.command, ref.command, rtol=0,

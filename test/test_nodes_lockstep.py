@@ -41,7 +41,7 @@ def setup():
 def reference(setup, control=True, method='predictor'):
     """Run the core simulation of a set-up."""
     ground = episode_ground(setup.record, setup.pga_g, setup.duration, setup.sample_period)
-    design = design_gain(setup.building, setup.sample_period, setup.q, setup.r,
+    design = design_gain(setup.building, setup.sample_period, setup.Q, setup.R,
                          setup.design_delay, method) if control else None
     return simulate(setup.building, setup.sample_period, ground, design, setup.delay,
                     setup.force_limit)
@@ -86,7 +86,7 @@ def test_episode_equals_core_simulation(setup, control, design_delay, delay):
     assert_same_run(result, ref)
     assert result.samples == ref.time.size
     if control:
-        design = design_gain(setup.building, setup.sample_period, setup.q, setup.r,
+        design = design_gain(setup.building, setup.sample_period, setup.Q, setup.R,
                              design_delay)
         rho = spectral_radius(setup.building, setup.sample_period, design, delay)
         assert result.stable == (rho < 1.0)

@@ -60,7 +60,7 @@ def reference():
     """Return the core simulation and the in-process run of the episode (1 s, 0.159 s)."""
     setup = load_setup()
     ground = episode_ground(setup.record, setup.pga_g, DURATION, setup.sample_period)
-    design = design_gain(setup.building, setup.sample_period, setup.q, setup.r, DELAY)
+    design = design_gain(setup.building, setup.sample_period, setup.Q, setup.R, DELAY)
     return (simulate(setup.building, setup.sample_period, ground, design, DELAY),
             run_episode(setup, duration=DURATION, design_delay=DELAY, delay=DELAY))
 

@@ -113,10 +113,10 @@ def test_defaults_are_the_bundled_paper_yaml(setup):
 def test_controller_check_designs_the_core_gain(setup):
     values = values_of(params.defaults(CONTROLLER_SPECS, setup), design_delay=0.159)
     config = check_controller(values)
-    expected = design_gain(setup.building, setup.sample_period, setup.q, setup.r, 0.159)
+    expected = design_gain(setup.building, setup.sample_period, setup.Q, setup.R, 0.159)
     assert config.design.l == expected.l == 80
     np.testing.assert_array_equal(config.design.gain, expected.gain)
-    assert config.capacity == 500 and config.enabled
+    assert config.max_l == 500 and config.enabled
 
 
 def test_controller_full_matrix_weights_equal_diagonal_ones(setup):

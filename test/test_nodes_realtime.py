@@ -78,7 +78,7 @@ class TimingResponse:
         lag, mbar = decompose_delay(delay, self.period)
         a, b, _ = building.state_space()
         closed = closed_loop_matrix(*discretize(a, b, self.period, mbar), lag, design)
-        n, r, self.stories = a.shape[0], building.r, building.n
+        n, r, self.stories = a.shape[0], building.n_actuators, building.n
         p = max(design.l, lag, 1)
         ca, self.da = building.absolute_acceleration_output()
         acting = n + (p - lag) * r                   # U(k - l) in [Z; U(k-p); ...; U(k-1)]
@@ -188,7 +188,7 @@ def test_the_el_centro_episode_in_real_time_agrees_with_lockstep(setup):
     # Measured command-to-application delays: never shorter than lambda.
     arrived = result.applied_delay[np.isfinite(result.applied_delay)]
     assert arrived.size >= 4000 - 100 - 1 and np.min(arrived) >= DELAY
-    design = design_gain(setup.building, setup.sample_period, setup.q, setup.r, DELAY)
+    design = design_gain(setup.building, setup.sample_period, setup.Q, setup.R, DELAY)
     response = TimingResponse(setup, design, DELAY, result.command)
     change = response.exact(application_ns(result.applied_delay, DELAY, setup.sample_period))
     # The whole real-time history is the lockstep one plus what its timing explains ...
@@ -236,7 +236,7 @@ def test_a_controller_restarted_mid_episode_trips_the_watchdog_and_the_loop_resu
     state = np.concatenate([result.drift[first], result.drift_velocity[first]])
     for k in range(first, last):
         state = integrator.step(state, ground[k], ground[k + 1],
-                                [(integrator.period_ns, np.zeros(short.building.r))])
+                                [(integrator.period_ns, np.zeros(short.building.n_actuators))])
     recorded = np.concatenate([result.drift[last], result.drift_velocity[last]])
     np.testing.assert_allclose(state, recorded, rtol=1e-9, atol=1e-12)
     # And the new controller's forces act again: the run after the gap is not the free one.
@@ -285,7 +285,7 @@ def test_separate_processes_in_real_time_agree_with_lockstep(
     report = summary['realtime']
     check_timing(report, 1000, DELAY)
     ground = episode_ground(setup.record, setup.pga_g, 2.0, setup.sample_period)
-    design = design_gain(setup.building, setup.sample_period, setup.q, setup.r, DELAY)
+    design = design_gain(setup.building, setup.sample_period, setup.Q, setup.R, DELAY)
     lockstep = simulate(setup.building, setup.sample_period, ground, design, DELAY)
     histories = tmp_path / 'out' / 'histories.csv'
     columns = histories.read_text().splitlines()[0].split(',')

@@ -61,7 +61,7 @@ def closed_loop(setup, designs, stamps):
     """
     building, period = setup.building, setup.sample_period
     ground = episode_ground(setup.record, setup.pga_g, setup.duration, period)
-    n, r = building.n, building.r
+    n, r = building.n, building.n_actuators
     integrator = SampleIntegrator(*building.state_space(), period)
     law = DelayCompensatedLaw(designs[0], 2 * n, r, CAPACITY)
     z = np.zeros(2 * n)
@@ -116,8 +116,8 @@ class Tuner(Node):
 
 
 def test_live_retuning_takes_effect_at_a_sample_boundary(setup):
-    q10 = (10.0 * np.diag(setup.q)).tolist()
-    r2 = [2.0 * float(setup.r[0, 0])]
+    q10 = (10.0 * np.diag(setup.Q)).tolist()
+    r2 = [2.0 * float(setup.R[0, 0])]
     plan = {
         300: [('controller', [Parameter('design_delay', value=0.2)], False),
               ('delay', [Parameter('delay', value=0.2)], False)],
@@ -159,9 +159,9 @@ def test_live_retuning_takes_effect_at_a_sample_boundary(setup):
     # Where did each gain change take effect?  The first command that differs says it.
     building, period = setup.building, setup.sample_period
     off = Design(delay=0.0, l=0, mbar=0.0, gain=np.zeros((1, 6)))
-    designs = {0: design_gain(building, period, setup.q, setup.r, 0.0)}
+    designs = {0: design_gain(building, period, setup.Q, setup.R, 0.0)}
     for k_request, design in (
-            (300, design_gain(building, period, setup.q, setup.r, 0.2)),
+            (300, design_gain(building, period, setup.Q, setup.R, 0.2)),
             (900, design_gain(building, period, np.diag(q10), np.diag(r2), 0.1)),
             (1500, off)):
         commands, _ = closed_loop(setup, designs, tuner.applied_stamps)
@@ -249,7 +249,7 @@ def test_integers_for_doubles_are_accepted(setup):
         # The gain for the integer weights is the gain for the same weights as doubles.
         episode.run()
         expected = design_gain(setup.building, setup.sample_period, np.diag(q).astype(float),
-                               setup.r, 0.0)
+                               setup.R, 0.0)
         np.testing.assert_array_equal(episode.controller.design.gain, expected.gain)
 
 

@@ -19,7 +19,8 @@ import numpy as np
 
 from .blas import blas_single_threaded
 from .discretization import NS_PER_S, SampleIntegrator
-from .lqr import design_gain
+from .lqr import Design, design_gain
+from .model import ShearBuilding
 from .force_schedule import acting_durations, delay_ns, delay_window
 from .simulation import is_diverged, peaks, saturate
 from .stability import delay_margin, spectral_radius
@@ -31,7 +32,8 @@ class BatchError(ValueError):
     """Cases that cannot be run together."""
 
 
-def design_gains(building, sample_period, q, r, design_delays, method='predictor'):
+def design_gains(building: ShearBuilding, sample_period: float, Q, R, design_delays,
+                 method: str = 'predictor') -> list[Design]:
     """Return a delay-compensated design for each design delay.
 
     Parameters
@@ -39,8 +41,10 @@ def design_gains(building, sample_period, q, r, design_delays, method='predictor
     building : ShearBuilding
     sample_period : float
         T [s].
-    q : array_like, shape (2n, 2n)
-    r : array_like, shape (r, r)
+    Q : array_like, shape (2n, 2n)
+        State weight.
+    R : array_like, shape (r, r)
+        Input weight.
     design_delays : sequence of float, length C
         Delays [s] the designs compensate.
     method : {'predictor', 'dare'}
@@ -51,10 +55,11 @@ def design_gains(building, sample_period, q, r, design_delays, method='predictor
         As :func:`lqr.design_gain` for each delay.
     """
     with blas_single_threaded():
-        return [design_gain(building, sample_period, q, r, d, method) for d in design_delays]
+        return [design_gain(building, sample_period, Q, R, d, method) for d in design_delays]
 
 
-def spectral_radii(building, sample_period, designs, delays):
+def spectral_radii(building: ShearBuilding, sample_period: float, designs,
+                   delays) -> np.ndarray:
     """Return the closed-loop spectral radius of each (design, actual delay) case.
 
     Parameters
@@ -77,7 +82,7 @@ def spectral_radii(building, sample_period, designs, delays):
                          for d, x in zip(designs, delays)])
 
 
-def delay_margins(building, sample_period, designs):
+def delay_margins(building: ShearBuilding, sample_period: float, designs) -> np.ndarray:
     """Return the delay margin of each design.
 
     Parameters
@@ -105,14 +110,14 @@ def _cases(designs, delays):
     return designs, delays
 
 
-def _gains(designs, n_state, r, periods):
-    """Return the state gains (C, r, 2n) and the history gains padded to ``periods``.
+def _gains(designs, n_state, r, max_l):
+    """Return the state gains (C, r, 2n) and the history gains padded to ``max_l``.
 
-    The history gain (C, r, periods r) weighs [U(k-periods); ...; U(k-1)]; a
-    design with l < periods has zeros in front of its own L2..L_{l+1}.
+    The history gain (C, r, max_l r) weighs [U(k-max_l); ...; U(k-1)]; a
+    design with l < max_l has zeros in front of its own L2..L_{l+1}.
     """
     state = np.zeros((len(designs), r, n_state))
-    history = np.zeros((len(designs), r, periods * r))
+    history = np.zeros((len(designs), r, max_l * r))
     for c, design in enumerate(designs):
         if design is None:
             continue
@@ -122,7 +127,7 @@ def _gains(designs, n_state, r, periods):
                              f'{expected} for l = {design.l}')
         state[c] = design.gain[:, :n_state]
         if design.l:
-            history[c, :, (periods - design.l) * r:] = design.gain[:, n_state:]
+            history[c, :, (max_l - design.l) * r:] = design.gain[:, n_state:]
     return state, history
 
 
@@ -136,11 +141,11 @@ class _Segments:
     a whole-period case throughout.
     """
 
-    def __init__(self, integrator, lags, releases):
+    def __init__(self, integrator, actual_l, releases):
         self._integrator = integrator
         self._releases = releases
         period_ns = integrator.period_ns
-        cases = len(lags)
+        cases = len(actual_l)
         whole = integrator.segment(period_ns)
         self.fractional = bool(np.any(releases[:, 1] < period_ns))
         self.first = [np.empty((cases,) + np.shape(m)) for m in whole]
@@ -148,7 +153,7 @@ class _Segments:
         self.second_start = np.zeros(cases)
         self.index = np.arange(cases)
         self._set(self.index, np.array([[period_ns, 0]] * cases))
-        self.split_at = np.where(releases[:, 1] < period_ns, np.maximum(lags - 1, 0), -1)
+        self.split_at = np.where(releases[:, 1] < period_ns, np.maximum(actual_l - 1, 0), -1)
 
     def _set(self, rows, durations):
         for row, (head, tail) in zip(rows, durations.tolist()):
@@ -180,8 +185,8 @@ def _apply(segment, z, force, ground, slope):
             + w_ground * ground + w_slope * slope)
 
 
-def simulate_many(building, sample_period, ground, designs, delays, force_limit=0.0,
-                  progress=None):
+def simulate_many(building: ShearBuilding, sample_period: float, ground, designs, delays,
+                  force_limit: float = 0.0, progress=None) -> list[dict]:
     """Simulate many (design, actual delay) cases under one ground motion.
 
     Parameters
@@ -239,13 +244,13 @@ def _run(building, sample_period, ground, designs, delays, force_limit, progress
     ca, da = building.absolute_acceleration_output()
     integrator = SampleIntegrator(a, b, e, sample_period)
     period_s = integrator.period_ns / NS_PER_S
-    n, r = building.n, building.r
-    lags, releases = delay_window([delay_ns(x, sample_period) for x in delays],
-                                  integrator.period_ns)
+    n, r = building.n, building.n_actuators
+    actual_l, releases = delay_window([delay_ns(x, sample_period) for x in delays],
+                                      integrator.period_ns)
     # U(k) is kept at column pad + k; the zeros in front are the U(j < 0).
-    pad = max([1, *lags] + [d.l for d in designs if d is not None])
+    pad = max([1, *actual_l] + [d.l for d in designs if d is not None])
     state_gain, history_gain = _gains(designs, 2 * n, r, pad)
-    segments = _Segments(integrator, lags, releases)
+    segments = _Segments(integrator, actual_l, releases)
     commands = np.zeros((cases, pad + n_samples + 1, r))
     z = np.zeros((cases, 2 * n))
     live = np.arange(cases)
@@ -260,7 +265,7 @@ def _run(building, sample_period, ground, designs, delays, force_limit, progress
             for full, part in zip(maxima, working):
                 full[live[diverged]] = part[diverged]
             keep = ~diverged
-            live, z, lags, commands = live[keep], z[keep], lags[keep], commands[keep]
+            live, z, actual_l, commands = live[keep], z[keep], actual_l[keep], commands[keep]
             state_gain, history_gain = state_gain[keep], history_gain[keep]
             working = [part[keep] for part in working]
             segments.keep(keep)
@@ -274,12 +279,12 @@ def _run(building, sample_period, ground, designs, delays, force_limit, progress
         commands[:, pad + k] = u
         np.maximum(working[2], np.abs(u), out=working[2])
         rows = np.arange(live.size)
-        first = saturate(commands[rows, pad + k - lags], force_limit)
+        first = saturate(commands[rows, pad + k - actual_l], force_limit)
         np.maximum(working[1], np.abs(z @ ca.T + first @ da.T), out=working[1])
         slope = (ground[k + 1] - ground[k]) / period_s
         z = _apply(segments.first, z, first, ground[k], slope)
         if segments.fractional:
-            second = saturate(commands[rows, pad + k - lags + 1], force_limit)
+            second = saturate(commands[rows, pad + k - actual_l + 1], force_limit)
             z = _apply(segments.second, z, second,
                        (ground[k] + slope * segments.second_start)[:, None], slope)
         if progress is not None and (k + 1) % _PROGRESS_EVERY == 0:

@@ -10,7 +10,7 @@ a running episode needs.
 from threadpoolctl import threadpool_limits
 
 
-def blas_single_threaded():
+def blas_single_threaded() -> threadpool_limits:
     """Return a context in which BLAS and LAPACK run on one thread.
 
     Returns

@@ -11,6 +11,7 @@ and the default.
 
 from dataclasses import dataclass, field, replace
 from importlib import resources
+import os
 import pathlib
 
 import numpy as np
@@ -26,7 +27,7 @@ class ConfigError(ValueError):
     """A parameters file that cannot be read as a set-up."""
 
 
-def default_config_path():
+def default_config_path() -> pathlib.Path:
     """Return the path of the bundled parameters file of the paper's set-up."""
     return pathlib.Path(str(resources.files('delay_lqr_ros') / 'config' / 'paper.yaml'))
 
@@ -40,10 +41,10 @@ class Setup:
     building : ShearBuilding
     sample_period : float
         T [s].
-    q : ndarray, shape (2n, 2n)
-        State weight.
-    r : ndarray, shape (r, r)
-        Input weight.
+    Q : ndarray, shape (2n, 2n)
+        State weight (ROS parameter ``q``).
+    R : ndarray, shape (r, r)
+        Input weight (ROS parameter ``r``), r = ``building.n_actuators``.
     record : str
         Bundled record name or path of a .AT2 / .csv file.
     pga_g : float
@@ -60,8 +61,8 @@ class Setup:
 
     building: ShearBuilding
     sample_period: float = 0.002
-    q: np.ndarray = field(default=None, repr=False)
-    r: np.ndarray = field(default=None, repr=False)
+    Q: np.ndarray = field(default=None, repr=False)
+    R: np.ndarray = field(default=None, repr=False)
     record: str = 'elcentro_1940_ns'
     pga_g: float = 0.12
     duration: float = 8.0
@@ -70,11 +71,11 @@ class Setup:
     force_limit: float = 0.0
 
     @property
-    def n_samples(self):
+    def n_samples(self) -> int:
         """Number of samples N of the episode (see ground_motion.episode_samples)."""
         return episode_samples(self.duration, self.sample_period)
 
-    def with_changes(self, **changes):
+    def with_changes(self, **changes) -> 'Setup':
         """Return a copy with some fields replaced."""
         return replace(self, **changes)
 
@@ -96,7 +97,7 @@ def _node_parameters(document, node, path):
     return params
 
 
-def load_setup(path=None):
+def load_setup(path: str | os.PathLike | None = None) -> Setup:
     """Read a set-up from a ROS 2 parameters file.
 
     Parameters
@@ -131,12 +132,12 @@ def load_setup(path=None):
     try:
         building = ShearBuilding(params['masses'], params['stiffnesses'], params['dampings'],
                                  params['actuator_stories'])
-        q = weight_matrix('q', params['q'], 2 * building.n)
-        r = weight_matrix('r', params['r'], building.r)
+        Q = weight_matrix('q', params['q'], 2 * building.n)
+        R = weight_matrix('r', params['r'], building.n_actuators)
         numbers = {key: float(params[key]) for key in
                    ('sample_period', 'pga_g', 'duration', 'design_delay', 'delay', 'force_limit')
                    if key in params}
-        setup = Setup(building=building, q=q, r=r,
+        setup = Setup(building=building, Q=Q, R=R,
                       record=str(params.get('record', Setup.record)), **numbers)
         check_setup(setup)
     except (TypeError, ValueError) as exc:

@@ -3,6 +3,7 @@
 import numpy as np
 
 from .finite import all_finite
+from .lqr import Design
 
 
 class ControlLawError(ValueError):
@@ -21,56 +22,56 @@ class DelayCompensatedLaw:
         Gain over [Z; U(k-l); ...; U(k-1)].
     n_state : int
         Size of Z (2n).
-    r : int
-        Number of actuators.
-    capacity : int, optional
-        Number of past commands kept, at least ``design.l``; size it for the
-        longest design delay you will retune to.
+    n_actuators : int
+        Number of actuators r.
+    max_l : int, optional
+        Whole periods l of the longest design delay you will retune to: the
+        number of past commands kept (at least ``design.l``).
     """
 
-    def __init__(self, design, n_state, r, capacity=0):
+    def __init__(self, design: Design, n_state: int, n_actuators: int, max_l: int = 0):
         self._n_state = n_state
-        self._r = r
-        self._capacity = max(capacity, design.l)
-        # The issued commands, oldest first, the last `capacity` of them in
-        # _issued[_end - capacity:_end], so that the last l are one contiguous slice.  Each
-        # command is written once; when the buffer is full, the last `capacity` commands
-        # move to its front (once every `capacity` commands).
-        self._issued = np.zeros((2 * self._capacity, r))
-        self._end = self._capacity
+        self._n_actuators = n_actuators
+        self._max_l = max(max_l, design.l)
+        # The issued commands, oldest first, the last `max_l` of them in
+        # _issued[_end - max_l:_end], so that the last l are one contiguous slice.  Each
+        # command is written once; when the buffer is full, the last `max_l` commands
+        # move to its front (once every `max_l` commands).
+        self._issued = np.zeros((2 * self._max_l, n_actuators))
+        self._end = self._max_l
         self.retune(design)
 
     @property
-    def design(self):
+    def design(self) -> Design:
         """The design in use."""
         return self._design
 
     @property
-    def capacity(self):
-        """How many past commands are kept."""
-        return self._capacity
+    def max_l(self) -> int:
+        """Whole periods of the longest design delay: how many past commands are kept."""
+        return self._max_l
 
-    def retune(self, design):
+    def retune(self, design: Design) -> None:
         """Use a new design from the next command on; the history is kept.
 
         Parameters
         ----------
         design : lqr.Design
         """
-        expected = (self._r, self._n_state + design.l * self._r)
+        expected = (self._n_actuators, self._n_state + design.l * self._n_actuators)
         if design.gain.shape != expected:
             raise ControlLawError(
                 f'gain: expected shape {expected} for l = {design.l}, got {design.gain.shape}')
-        if design.l > self.capacity:
+        if design.l > self.max_l:
             raise ControlLawError(
-                f'design delay needs {design.l} past commands but only {self.capacity} are kept')
+                f'design delay needs {design.l} past commands but only {self.max_l} are kept')
         self._design = design
-        self._periods = design.l
+        self._l = design.l
         # Negated once here (exactly), so that a command is two products and a sum.
         self._minus_state_gain = -design.gain[:, :self._n_state]
         self._minus_history_gain = -design.gain[:, self._n_state:]
 
-    def command(self, z):
+    def command(self, z: np.ndarray | tuple) -> np.ndarray:
         """Compute and record the command for the state ``z``.
 
         Parameters
@@ -93,15 +94,15 @@ class DelayCompensatedLaw:
         if not all_finite(values):
             raise ControlLawError(f'state: expected {self._n_state} finite values, got {z}')
         u = self._minus_state_gain.dot(z)
-        periods, end = self._periods, self._end
-        if periods:
-            u += self._minus_history_gain.dot(self._issued[end - periods:end].ravel())
+        l, end = self._l, self._end
+        if l:
+            u += self._minus_history_gain.dot(self._issued[end - l:end].ravel())
         if not all_finite(u.tolist()):
             raise ControlLawError(f'command is not finite: {u}')
-        if self._capacity:
+        if self._max_l:
             if end == len(self._issued):
-                self._issued[:self._capacity] = self._issued[self._capacity:]
-                end = self._capacity
+                self._issued[:self._max_l] = self._issued[self._max_l:]
+                end = self._max_l
             self._issued[end] = u
             self._end = end + 1
         return u

@@ -26,7 +26,7 @@ class DelayError(ValueError):
     """A delay or sampling period that cannot be used."""
 
 
-def decompose_delay(delay, sample_period):
+def decompose_delay(delay: float, sample_period: float) -> tuple[int, float]:
     """Split a delay into whole sampling periods and a fractional remainder.
 
     Parameters
@@ -57,16 +57,16 @@ def decompose_delay(delay, sample_period):
     nearest = round(quotient)
     if abs(quotient - nearest) <= _INTEGER_TOLERANCE * max(1.0, quotient):
         return int(nearest), 0.0
-    periods = math.ceil(quotient)
-    return periods, periods * sample_period - delay
+    l = math.ceil(quotient)
+    return l, l * sample_period - delay
 
 
-def seconds_to_ns(seconds):
+def seconds_to_ns(seconds: float) -> int:
     """Return a time in whole nanoseconds (the resolution of ROS stamps)."""
     return int(round(seconds * NS_PER_S))
 
 
-def transition(a, b, tau):
+def transition(a, b, tau: float) -> tuple[np.ndarray, np.ndarray]:
     """Return F(tau) = e^{A tau} and G(tau) = int_0^tau e^{As} ds B.
 
     Parameters
@@ -91,7 +91,8 @@ def transition(a, b, tau):
     return phi[:n, :n], phi[:n, n:]
 
 
-def discretize(a, b, sample_period, mbar=0.0):
+def discretize(a, b, sample_period: float,
+               mbar: float = 0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Return the delayed-input discretization F, Ga, Gb (paper eq. 15-17).
 
     Parameters
@@ -142,7 +143,7 @@ class SampleIntegrator:
         sample (e.g. the absolute floor accelerations); default none (m = 0).
     """
 
-    def __init__(self, a, b, e, sample_period, c=None, d=None):
+    def __init__(self, a, b, e, sample_period: float, c=None, d=None):
         self._a = np.asarray(a, dtype=float)
         self._b = np.asarray(b, dtype=float).reshape(self._a.shape[0], -1)
         self._e = np.asarray(e, dtype=float).reshape(-1)
@@ -171,7 +172,7 @@ class SampleIntegrator:
             blocks = self._blocks[duration_ns] = (block, np.vstack([block, self._output]))
         return blocks
 
-    def segment(self, duration_ns):
+    def segment(self, duration_ns: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Return the transition of a segment of constant force.
 
         Parameters
@@ -194,7 +195,7 @@ class SampleIntegrator:
         n, r = self._b.shape
         return block[:, :n], block[:, n:n + r], block[:, n + r], block[:, n + r + 1]
 
-    def advance(self, z, g0, g1, segments):
+    def advance(self, z, g0: float, g1: float, segments) -> np.ndarray:
         """Advance the state by one sampling period, and return it with the output at its start.
 
         Parameters
@@ -236,7 +237,7 @@ class SampleIntegrator:
                 f'got {[duration for duration, _ in segments]}')
         return out
 
-    def step(self, z, g0, g1, segments):
+    def step(self, z, g0: float, g1: float, segments) -> np.ndarray:
         """Advance the state by one sampling period (:meth:`advance` without the output).
 
         Returns

@@ -8,7 +8,7 @@ Python floats instead.
 from math import isfinite
 
 
-def all_finite(values):
+def all_finite(values) -> bool:
     """Return True if every value is finite (no NaN, no infinity).
 
     Parameters

@@ -41,7 +41,7 @@ class ForceQueue:
         Release instant [ns] of the last force taken.
     """
 
-    def __init__(self, acting, resolution_ns=1):
+    def __init__(self, acting, resolution_ns: int = 1):
         self.acting = acting
         self.last_release = None
         self._pending = deque()
@@ -51,7 +51,7 @@ class ForceQueue:
     def __len__(self):
         return len(self._pending)
 
-    def push(self, release_ns, force):
+    def push(self, release_ns: int, force) -> None:
         """Queue ``force`` [N], released at ``release_ns`` [ns] (not before the last one)."""
         if self._newest is not None and release_ns < self._newest:
             raise ValueError(f'release_ns: {release_ns} ns is before the last force queued '
@@ -59,14 +59,14 @@ class ForceQueue:
         self._newest = release_ns
         self._pending.append((release_ns, force))
 
-    def begin(self, start_ns):
+    def begin(self, start_ns: int):
         """Take the forces released by ``start_ns`` [ns]; return the force acting from it."""
         pending = self._pending
         while pending and pending[0][0] <= start_ns:
             self.last_release, self.acting = pending.popleft()
         return self.acting
 
-    def segments(self, start_ns, end_ns):
+    def segments(self, start_ns: int, end_ns: int) -> list[tuple[int, object]]:
         """Take the forces released before ``end_ns``; return the segments of the sample.
 
         Parameters
@@ -94,7 +94,7 @@ class ForceQueue:
         return segments
 
 
-def acting_durations(release_ns, period_ns):
+def acting_durations(release_ns, period_ns: int) -> np.ndarray:
     """Return how long each of m forces acts within a sample.
 
     Parameters
@@ -122,7 +122,8 @@ def acting_durations(release_ns, period_ns):
     return np.maximum(np.clip(until, 0, period_ns) - start, 0)
 
 
-def delay_window(delay_ns, period_ns):
+def delay_window(delay_ns: int | np.ndarray,
+                 period_ns: int) -> tuple[int | np.ndarray, np.ndarray]:
     """Return the commands that act within a sample under a constant delay.
 
     Command U(k) issued at kT is released at kT + lambda, so sample k sees
@@ -145,13 +146,13 @@ def delay_window(delay_ns, period_ns):
         relative to the sample start.
     """
     delay = np.asarray(delay_ns, dtype=np.int64)
-    lag = -(-delay // period_ns)
-    first = delay - lag * period_ns
+    l = -(-delay // period_ns)
+    first = delay - l * period_ns
     release = np.stack([first, first + period_ns], axis=-1)
-    return (int(lag) if lag.ndim == 0 else lag), release
+    return (int(l) if l.ndim == 0 else l), release
 
 
-def delay_ns(actual_delay, sample_period):
+def delay_ns(actual_delay: float, sample_period: float) -> int:
     """Return a delay [s] in whole nanoseconds, after checking it (see ``decompose_delay``)."""
     decompose_delay(actual_delay, sample_period)
     return seconds_to_ns(actual_delay)

@@ -100,16 +100,16 @@ class GroundMotion:
         object.__setattr__(self, 'source', str(self.source))
 
     @property
-    def pga_g(self):
+    def pga_g(self) -> float:
         """Peak ground acceleration max |a_j| in units of g (float)."""
         return float(np.max(np.abs(self.acceleration))) / STANDARD_GRAVITY
 
     @property
-    def duration(self):
+    def duration(self) -> float:
         """Time of the last sample, (n - 1) * dt [s] (0 for a single sample)."""
         return (self.acceleration.size - 1) * self.dt
 
-    def scaled_to_pga(self, pga_g):
+    def scaled_to_pga(self, pga_g: float) -> 'GroundMotion':
         """Return a copy scaled so that its peak |a| is pga_g * g.
 
         Parameters
@@ -131,7 +131,7 @@ class GroundMotion:
         peak = float(np.max(np.abs(self.acceleration)))
         return _rescaled(self, peak, pga_g, f"record '{self.name}'")
 
-    def truncated(self, duration):
+    def truncated(self, duration: float) -> 'GroundMotion':
         """Return the samples with t_j <= duration (to a relative tolerance of 1e-9).
 
         Parameters
@@ -148,8 +148,8 @@ class GroundMotion:
         last = _floor_on_grid(duration / self.dt)
         return GroundMotion(self.dt, self.acceleration[:last + 1], self.name, self.source)
 
-    def sampled(self, T, n_samples):
-        """Sample the piecewise-linear record at t = k T, k = 0..n_samples.
+    def sampled(self, sample_period: float, n_samples: int) -> np.ndarray:
+        """Sample the piecewise-linear record at t = k T, k = 0..n_samples (T = sample_period).
 
         Values come from linear interpolation between the record samples and are zero for
         t after the last sample.  Where k T falls on a record sample (to a relative tolerance
@@ -160,8 +160,8 @@ class GroundMotion:
 
         Parameters
         ----------
-        T : float
-            Sample period [s], finite and > 0.
+        sample_period : float
+            T [s], finite and > 0.
         n_samples : int
             Number of periods N >= 0.
 
@@ -170,7 +170,7 @@ class GroundMotion:
         numpy.ndarray, shape (n_samples + 1,)
             Ground acceleration [m/s^2] at t = k T.
         """
-        T = _positive('sample period T [s]', T)
+        T = _positive('sample period T [s]', sample_period)
         try:
             n = operator.index(n_samples)
         except TypeError:
@@ -186,7 +186,7 @@ class GroundMotion:
         return np.interp(position, index, self.acceleration, right=0.0)
 
 
-def bundled_records():
+def bundled_records() -> list[str]:
     """Return the names of the records in ``delay_lqr_ros/data`` (one per ``*.csv`` file).
 
     Returns
@@ -199,7 +199,7 @@ def bundled_records():
     return sorted(names)
 
 
-def read_csv(path, units='g'):
+def read_csv(path: str | os.PathLike, units: str | None = 'g') -> GroundMotion:
     """Read a two-column ``time, acceleration`` CSV file.
 
     Blank lines are skipped.  The first non-blank line is a header if none of its fields is
@@ -236,7 +236,7 @@ def read_csv(path, units='g'):
     return _parse_csv(text, str(path), factor, units, path.stem, str(path))
 
 
-def read_at2(path):
+def read_at2(path: str | os.PathLike) -> GroundMotion:
     """Read a PEER NGA strong-motion ``.AT2`` acceleration file.
 
     Layout: line 1 title; line 2 event, date, station, component; line 3 ``ACCELERATION
@@ -284,7 +284,7 @@ def read_at2(path):
     return GroundMotion(dt, np.asarray(values) * factor, path.stem, source)
 
 
-def load_record(name_or_path, units=None):
+def load_record(name_or_path: str | os.PathLike, units: str | None = None) -> GroundMotion:
     """Load a bundled record by name, or a record file by path.
 
     Parameters
@@ -331,7 +331,7 @@ def load_record(name_or_path, units=None):
         f"({', '.join(bundled_records())}) or a path ending in .AT2 or .csv")
 
 
-def episode_samples(duration, T):
+def episode_samples(duration: float, sample_period: float) -> int:
     """Return the number of samples N of an episode, checking its length.
 
     Parameters
@@ -339,8 +339,8 @@ def episode_samples(duration, T):
     duration : float
         Episode length [s], > 0 and a multiple of T (within 1e-9 relative), at most
         MAX_EPISODE_SAMPLES periods.
-    T : float
-        Sample period [s], > 0.
+    sample_period : float
+        T [s], > 0.
 
     Returns
     -------
@@ -352,7 +352,7 @@ def episode_samples(duration, T):
     GroundMotionError
         For non-positive arguments, too long an episode or one that is not a multiple of T.
     """
-    T = _positive('sample period T [s]', T)
+    T = _positive('sample period T [s]', sample_period)
     duration = _positive('episode duration [s]', duration)
     if not duration / T <= MAX_EPISODE_SAMPLES + 0.5:
         raise GroundMotionError(
@@ -367,7 +367,8 @@ def episode_samples(duration, T):
     return n
 
 
-def episode_ground(record, pga_g, duration, T):
+def episode_ground(record: str | os.PathLike | GroundMotion, pga_g: float, duration: float,
+                   sample_period: float) -> np.ndarray:
     """Return the ground acceleration of one episode, sampled at the controller period.
 
     The record is cut to [0, duration], scaled so that the peak |a| of its piecewise-linear
@@ -384,8 +385,8 @@ def episode_ground(record, pga_g, duration, T):
     duration : float
         Episode length [s], > 0 and a multiple of T (within 1e-9 relative), at most
         MAX_EPISODE_SAMPLES periods.
-    T : float
-        Sample period [s], > 0.
+    sample_period : float
+        T [s], > 0.
 
     Returns
     -------
@@ -398,8 +399,8 @@ def episode_ground(record, pga_g, duration, T):
         For a bad record, non-positive arguments, a duration that is not a multiple of T, or
         a record that is zero over [0, duration].
     """
-    n = episode_samples(duration, T)
-    T, duration = float(T), float(duration)
+    n = episode_samples(duration, sample_period)
+    T, duration = float(sample_period), float(duration)
     motion = record if isinstance(record, GroundMotion) else load_record(record)
     window = motion.truncated(duration).acceleration
     peak = max(float(np.max(np.abs(window))), abs(float(motion.sampled(duration, 1)[1])))

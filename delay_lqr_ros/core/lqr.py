@@ -18,6 +18,7 @@ import numpy as np
 from scipy.linalg import solve_discrete_are
 
 from .discretization import decompose_delay, discretize
+from .model import ShearBuilding
 
 METHODS = ('predictor', 'dare')
 
@@ -26,7 +27,7 @@ class WeightError(ValueError):
     """Weighting matrices or a system that admit no LQR design."""
 
 
-def weight_matrix(name, values, dim):
+def weight_matrix(name: str, values, dim: int) -> np.ndarray:
     """Build a weighting matrix from a flat list of numbers.
 
     Parameters
@@ -53,19 +54,19 @@ def weight_matrix(name, values, dim):
         f'{dim}x{dim} matrix, got {flat.size}')
 
 
-def check_weights(q, r, n_state, n_input):
+def check_weights(Q, R, n_state: int, n_actuators: int) -> None:
     """Check LQR weights; raise WeightError with the reason if unusable.
 
     Parameters
     ----------
-    q : array_like, shape (n_state, n_state)
+    Q : array_like, shape (n_state, n_state)
         State weight, symmetric positive semidefinite.
-    r : array_like, shape (n_input, n_input)
+    R : array_like, shape (n_actuators, n_actuators)
         Input weight, symmetric positive definite.
-    n_state, n_input : int
+    n_state, n_actuators : int
         Expected sizes.
     """
-    for name, mat, dim, definite in (('Q', q, n_state, False), ('R', r, n_input, True)):
+    for name, mat, dim, definite in (('Q', Q, n_state, False), ('R', R, n_actuators, True)):
         mat = np.asarray(mat, dtype=float)
         if mat.shape != (dim, dim):
             raise WeightError(f'{name}: expected shape ({dim}, {dim}), got {mat.shape}')
@@ -96,15 +97,16 @@ def _check_stabilizable(f, g):
                 f'moved by the actuators')
 
 
-def dlqr(f, g, q, r):
+def dlqr(f: np.ndarray, g: np.ndarray, Q: np.ndarray,
+         R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Return the discrete LQR gain K (u = -K z) and the DARE solution S.
 
     Parameters
     ----------
     f : ndarray, shape (N, N)
     g : ndarray, shape (N, m)
-    q : ndarray, shape (N, N)
-    r : ndarray, shape (m, m)
+    Q : ndarray, shape (N, N)
+    R : ndarray, shape (m, m)
 
     Returns
     -------
@@ -117,8 +119,8 @@ def dlqr(f, g, q, r):
         # Weights near the float range overflow inside the solver; that is reported below as
         # no finite solution, not as numpy warnings on the way.
         with np.errstate(over='ignore', invalid='ignore'):
-            s = solve_discrete_are(f, g, q, r)
-            k = np.linalg.solve(r + g.T @ s @ g, g.T @ s @ f)
+            s = solve_discrete_are(f, g, Q, R)
+            k = np.linalg.solve(R + g.T @ s @ g, g.T @ s @ f)
     except np.linalg.LinAlgError as exc:
         raise WeightError(f'Q, R: no finite LQR solution for these weights ({exc})') from None
     if not (np.all(np.isfinite(k)) and np.all(np.isfinite(s))):
@@ -126,7 +128,8 @@ def dlqr(f, g, q, r):
     return k, s
 
 
-def augmented_system(f, ga, gb, periods):
+def augmented_system(f: np.ndarray, ga: np.ndarray, gb: np.ndarray,
+                     l: int) -> tuple[np.ndarray, np.ndarray]:
     """Return the standard form F_bar, G_bar of the delayed plant.
 
     Parameters
@@ -134,8 +137,8 @@ def augmented_system(f, ga, gb, periods):
     f : ndarray, shape (N, N)
     ga, gb : ndarray, shape (N, r)
         Weights of U(k-l) and U(k-l+1) (``gb`` zero for a whole-period delay).
-    periods : int
-        Delay l in whole periods, >= 1.
+    l : int
+        Whole periods of the delay, >= 1.
 
     Returns
     -------
@@ -145,41 +148,42 @@ def augmented_system(f, ga, gb, periods):
         U(k-l+1) = U(k) enters G_bar directly.
     """
     n, r = ga.shape
-    dim = n + periods * r
+    dim = n + l * r
     f_bar = np.zeros((dim, dim))
     g_bar = np.zeros((dim, r))
     f_bar[:n, :n] = f
     f_bar[:n, n:n + r] = ga
-    if periods >= 2:
+    if l >= 2:
         f_bar[:n, n + r:n + 2 * r] = gb
     else:
         g_bar[:n] = gb
-    f_bar[n:dim - r, n + r:] = np.eye((periods - 1) * r)
+    f_bar[n:dim - r, n + r:] = np.eye((l - 1) * r)
     g_bar[dim - r:] = np.eye(r)
     return f_bar, g_bar
 
 
-def _predictor_gain(f, ga, gb, periods, q, r):
+def _predictor_gain(f, ga, gb, l, Q, R):
     """Closed-form delayed LQR gain through the (N + r)-state predictor."""
     n, m = ga.shape
     # y(k) = [Z(k); U(k-l)] driven by v(k) = U(k-l+1): an (l-1)-step input delay.
     f_y = np.block([[f, ga], [np.zeros((m, n + m))]])
     g_y = np.vstack([gb, np.eye(m)])
     q_y = np.zeros((n + m, n + m))
-    q_y[:n, :n] = q
-    k_y, _ = dlqr(f_y, g_y, q_y, r)
-    gain = np.zeros((m, n + periods * m))
+    q_y[:n, :n] = Q
+    k_y, _ = dlqr(f_y, g_y, q_y, R)
+    gain = np.zeros((m, n + l * m))
     # U(k) = -K_y y_hat(k+l-1); the prediction weighs U(k-1-i) by K_y F_y^i G_y.
     weighted = k_y
-    for i in range(periods - 1):
-        col = n + (periods - 1 - i) * m
+    for i in range(l - 1):
+        col = n + (l - 1 - i) * m
         gain[:, col:col + m] = weighted @ g_y
         weighted = weighted @ f_y
     gain[:, :n + m] = weighted
     return gain
 
 
-def delayed_lqr_gain(f, ga, gb, periods, q, r, method='predictor'):
+def delayed_lqr_gain(f: np.ndarray, ga: np.ndarray, gb: np.ndarray, l: int, Q: np.ndarray,
+                     R: np.ndarray, method: str = 'predictor') -> np.ndarray:
     """Return the delay-compensated LQR gain L over [Z; U(k-l); ...; U(k-1)].
 
     Parameters
@@ -187,11 +191,11 @@ def delayed_lqr_gain(f, ga, gb, periods, q, r, method='predictor'):
     f : ndarray, shape (N, N)
     ga, gb : ndarray, shape (N, r)
         Delayed input weights from :func:`discretize`.
-    periods : int
-        Delay l in whole periods (0: no delay, then ``ga`` is G).
-    q : ndarray, shape (N, N)
+    l : int
+        Whole periods of the delay (0: no delay, then ``ga`` is G).
+    Q : ndarray, shape (N, N)
         State weight.
-    r : ndarray, shape (r, r)
+    R : ndarray, shape (r, r)
         Input weight.
     method : {'predictor', 'dare'}
         'predictor' (default) solves an (N + r)-dimensional DARE and costs
@@ -206,25 +210,25 @@ def delayed_lqr_gain(f, ga, gb, periods, q, r, method='predictor'):
         raise WeightError(f'method: expected one of {METHODS}, got {method!r}')
     f = np.asarray(f, dtype=float)
     n = f.shape[0]
-    check_weights(q, r, n, np.shape(ga)[1])
+    check_weights(Q, R, n, np.shape(ga)[1])
     # Work with commands v = U / sqrt(R) (R' = I): with the paper's R = 1.8e-10 the
     # unscaled augmented DARE loses about six digits.
-    scale = np.linalg.inv(np.linalg.cholesky(r)).T
+    scale = np.linalg.inv(np.linalg.cholesky(R)).T
     unscale = np.linalg.inv(scale)
     ga = np.asarray(ga, dtype=float) @ scale
     gb = np.asarray(gb, dtype=float) @ scale
     eye = np.eye(scale.shape[0])
-    if periods == 0:
-        gain = dlqr(f, ga, q, eye)[0]
+    if l == 0:
+        gain = dlqr(f, ga, Q, eye)[0]
     elif method == 'predictor':
-        gain = _predictor_gain(f, ga, gb, periods, q, eye)
+        gain = _predictor_gain(f, ga, gb, l, Q, eye)
     else:
-        f_bar, g_bar = augmented_system(f, ga, gb, periods)
+        f_bar, g_bar = augmented_system(f, ga, gb, l)
         q_bar = np.zeros_like(f_bar)
-        q_bar[:n, :n] = q
+        q_bar[:n, :n] = Q
         gain = dlqr(f_bar, g_bar, q_bar, eye)[0]
     gain = scale @ gain
-    for i in range(periods):
+    for i in range(l):
         block = slice(n + i * eye.shape[0], n + (i + 1) * eye.shape[0])
         gain[:, block] = gain[:, block] @ unscale
     return gain
@@ -251,7 +255,7 @@ class Design:
     mbar: float
     gain: np.ndarray
 
-    def partitions(self, n_state):
+    def partitions(self, n_state: int) -> list[np.ndarray]:
         """Return [L1, L2, ..., L_{l+1}] (L1 multiplies Z, L_{i+1} multiplies U(k-l+i-1))."""
         r = self.gain.shape[0]
         blocks = [self.gain[:, :n_state]]
@@ -259,7 +263,8 @@ class Design:
         return blocks
 
 
-def design_gain(building, sample_period, q, r, design_delay, method='predictor'):
+def design_gain(building: ShearBuilding, sample_period: float, Q, R, design_delay: float,
+                method: str = 'predictor') -> Design:
     """Design the delay-compensated LQR for a building.
 
     Parameters
@@ -267,8 +272,10 @@ def design_gain(building, sample_period, q, r, design_delay, method='predictor')
     building : ShearBuilding
     sample_period : float
         T [s].
-    q : array_like, shape (2n, 2n)
-    r : array_like, shape (r, r)
+    Q : array_like, shape (2n, 2n)
+        State weight.
+    R : array_like, shape (r, r)
+        Input weight (r = ``building.n_actuators``).
     design_delay : float
         Delay [s] the controller compensates, fractional periods included.
     method : {'predictor', 'dare'}
@@ -277,9 +284,8 @@ def design_gain(building, sample_period, q, r, design_delay, method='predictor')
     -------
     Design
     """
-    periods, mbar = decompose_delay(design_delay, sample_period)
+    l, mbar = decompose_delay(design_delay, sample_period)
     a, b, _ = building.state_space()
     f, ga, gb = discretize(a, b, sample_period, mbar)
-    gain = delayed_lqr_gain(f, ga, gb, periods, np.asarray(q, float), np.asarray(r, float),
-                            method)
-    return Design(delay=float(design_delay), l=periods, mbar=mbar, gain=gain)
+    gain = delayed_lqr_gain(f, ga, gb, l, np.asarray(Q, float), np.asarray(R, float), method)
+    return Design(delay=float(design_delay), l=l, mbar=mbar, gain=gain)

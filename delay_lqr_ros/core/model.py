@@ -31,7 +31,7 @@ def _positive_vector(name, values):
 
 @dataclass(frozen=True)
 class ShearBuilding:
-    """An n-story shear building with r actuators.
+    """An n-story shear building with r actuators (``n_actuators``).
 
     Parameters
     ----------
@@ -75,13 +75,13 @@ class ShearBuilding:
         object.__setattr__(self, 'actuator_stories', tuple(int(s) for s in stories))
 
     @property
-    def n(self):
+    def n(self) -> int:
         """Number of stories."""
         return len(self.masses)
 
     @property
-    def r(self):
-        """Number of actuators."""
+    def n_actuators(self) -> int:
+        """Number of actuators r."""
         return len(self.actuator_stories)
 
     def _matrices(self):
@@ -92,14 +92,14 @@ class ShearBuilding:
         # Row i of K Tr x is k_i x_i - k_(i+1) x_(i+1): the story forces acting on floor i.
         k_tr = np.diag(k) - np.diag(k[1:], 1)
         c_tr = np.diag(c) - np.diag(c[1:], 1)
-        h = np.zeros((n, self.r))
+        h = np.zeros((n, self.n_actuators))
         for j, story in enumerate(self.actuator_stories):
             h[story - 1, j] = 1.0
             if story > 1:
                 h[story - 2, j] = -1.0
         return np.diag(self.masses), c_tr, k_tr, h
 
-    def state_space(self):
+    def state_space(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Return the continuous-time state-space matrices.
 
         Returns
@@ -122,14 +122,14 @@ class ShearBuilding:
         a[:n, n:] = np.eye(n)
         a[n:, :n] = -m_tr_inv @ k_tr
         a[n:, n:] = -m_tr_inv @ c_tr
-        b = np.zeros((2 * n, self.r))
+        b = np.zeros((2 * n, self.n_actuators))
         b[n:] = m_tr_inv @ h
         e = np.zeros(2 * n)
         # (M Tr)^-1 M 1 = Tr^-1 1 = e_1: the ground only loads the first story directly.
         e[n] = -1.0
         return a, b, e
 
-    def absolute_acceleration_output(self):
+    def absolute_acceleration_output(self) -> tuple[np.ndarray, np.ndarray]:
         """Return the output matrices of the absolute floor accelerations.
 
         Returns
@@ -143,7 +143,7 @@ class ShearBuilding:
         m_inv = np.diag(1.0 / np.asarray(self.masses))
         return np.hstack([-m_inv @ k_tr, -m_inv @ c_tr]), m_inv @ h
 
-    def modal_frequencies(self):
+    def modal_frequencies(self) -> np.ndarray:
         """Return the undamped natural frequencies [Hz], ascending."""
         a, _, _ = self.state_space()
         n = self.n

@@ -12,13 +12,17 @@ from dataclasses import dataclass
 import functools
 import math
 import os
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .discretization import NS_PER_S, seconds_to_ns
 from .ground_motion import episode_ground, episode_samples, load_record
-from .lqr import check_weights, design_gain, METHODS
+from .lqr import check_weights, Design, design_gain, METHODS
 from .model import ShearBuilding
+
+if TYPE_CHECKING:
+    from .config import Setup
 
 MIN_SAMPLE_PERIOD = 1e-6
 """Shortest sampling period T [s]."""
@@ -38,7 +42,8 @@ class SetupError(ValueError):
     """A set-up field out of its limits; the message names the field."""
 
 
-def check_bounds(name, value, low=None, high=None, low_open=False, high_open=False, unit=''):
+def check_bounds(name: str, value: float, low: float | None = None, high: float | None = None,
+                 low_open: bool = False, high_open: bool = False, unit: str = '') -> None:
     """Raise SetupError unless ``value`` is finite and within the bounds.
 
     Parameters
@@ -66,13 +71,14 @@ def check_bounds(name, value, low=None, high=None, low_open=False, high_open=Fal
                      f'got {value:g}')
 
 
-def interval(low, high, low_open=False, high_open=False):
+def interval(low: float | None, high: float | None, low_open: bool = False,
+             high_open: bool = False) -> str:
     """Return bounds as text, e.g. ``'(0, 100]'`` or ``'[0, inf]'``."""
     return ('(' if low_open else '[') + ('-inf' if low is None else f'{low:g}') + ', ' + (
         'inf' if high is None else f'{high:g}') + (')' if high_open else ']')
 
 
-def check_sample_period(sample_period):
+def check_sample_period(sample_period: float) -> int:
     """Return T in whole nanoseconds; raise SetupError unless it is in the limits.
 
     Parameters
@@ -92,7 +98,7 @@ def check_sample_period(sample_period):
     return period_ns
 
 
-def check_delays(delays, sample_period, what):
+def check_delays(delays, sample_period: float, what: str) -> None:
     """Raise SetupError unless every delay is >= 0 and at most MAX_DELAY_PERIODS periods.
 
     Parameters
@@ -133,16 +139,17 @@ class CheckedSetup:
     period_ns: int
     n_samples: int
     ground: np.ndarray = None
-    design: object = None
+    design: Design | None = None
 
 
-def check_setup(setup, record_units=None, *, ground=False, method=None):
+def check_setup(setup: 'Setup', record_units: str | None = None, *, ground: bool = False,
+                method: str | None = None) -> CheckedSetup:
     """Validate a set-up; optionally load its ground motion and design its gain.
 
     Parameters
     ----------
     setup : core.config.Setup
-        Its ``q`` and ``r`` may be None (not checked then: a node that needs no gain).
+        Its ``Q`` and ``R`` may be None (not checked then: a node that needs no gain).
     record_units : str or None
         Units of a .csv record (see ground_motion.load_record); None from its header.
     ground : bool
@@ -167,8 +174,8 @@ def check_setup(setup, record_units=None, *, ground=False, method=None):
         check_bounds('actuator_stories', story, 1, MAX_STORY)
     period_ns = check_sample_period(setup.sample_period)
     period = setup.sample_period
-    if setup.q is not None or setup.r is not None:
-        check_weights(setup.q, setup.r, 2 * setup.building.n, setup.building.r)
+    if setup.Q is not None or setup.R is not None:
+        check_weights(setup.Q, setup.R, 2 * setup.building.n, setup.building.n_actuators)
     check_delays([setup.design_delay], period, 'design_delay')
     check_delays([setup.delay], period, 'delay')
     if not isinstance(setup.record, str) or not setup.record:
@@ -185,8 +192,8 @@ def check_setup(setup, record_units=None, *, ground=False, method=None):
         motion = _ground(setup.record, _file_stamp(setup.record), record_units, setup.pga_g,
                          setup.duration, period)
     if method is not None:
-        q, r = np.asarray(setup.q, float), np.asarray(setup.r, float)
-        design = _design(setup.building, period, q.tobytes(), r.tobytes(),
+        Q, R = np.asarray(setup.Q, float), np.asarray(setup.R, float)
+        design = _design(setup.building, period, Q.tobytes(), R.tobytes(),
                          setup.design_delay, method)
     return CheckedSetup(period_ns, n_samples, motion, design)
 
@@ -209,9 +216,9 @@ def _ground(record, stamp, units, pga_g, duration, sample_period):
 
 @functools.lru_cache(maxsize=4)
 def _design(building, sample_period, q_bytes, r_bytes, design_delay, method):
-    n_state, n_input = 2 * building.n, building.r
-    q = np.frombuffer(q_bytes).reshape(n_state, n_state)
-    r = np.frombuffer(r_bytes).reshape(n_input, n_input)
-    design = design_gain(building, sample_period, q, r, design_delay, method)
+    n_state, n_actuators = 2 * building.n, building.n_actuators
+    Q = np.frombuffer(q_bytes).reshape(n_state, n_state)
+    R = np.frombuffer(r_bytes).reshape(n_actuators, n_actuators)
+    design = design_gain(building, sample_period, Q, R, design_delay, method)
     design.gain.flags.writeable = False
     return design

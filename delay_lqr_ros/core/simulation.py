@@ -13,6 +13,8 @@ from .controller import DelayCompensatedLaw
 from .discretization import SampleIntegrator
 from .finite import all_finite
 from .force_schedule import delay_ns, ForceQueue
+from .lqr import Design
+from .model import ShearBuilding
 from .stability import spectral_radius
 
 DIVERGENCE_DRIFT = 1.0
@@ -20,7 +22,7 @@ DIVERGENCE_DRIFT = 1.0
 real building has failed long before)."""
 
 
-def is_diverged(z, limit=DIVERGENCE_DRIFT):
+def is_diverged(z, limit: float = DIVERGENCE_DRIFT) -> bool | np.ndarray:
     """Return True if a state is non-finite or a drift exceeds ``limit`` [m].
 
     ``z`` is one state, shape (2n,) (a list of floats is the cheapest: the
@@ -37,12 +39,12 @@ def is_diverged(z, limit=DIVERGENCE_DRIFT):
     return n > 0 and not (all_finite(z) and max(map(abs, z[:n])) <= limit)
 
 
-def saturate(force, force_limit):
+def saturate(force: np.ndarray, force_limit: float) -> np.ndarray:
     """Clip each actuator force to +-force_limit [N]; a limit of 0 means none."""
     return np.clip(force, -force_limit, force_limit) if force_limit > 0 else force
 
 
-def peaks(drift, accel, command, stable):
+def peaks(drift: np.ndarray, accel: np.ndarray, command: np.ndarray, stable: bool) -> dict:
     """Return the peak summary of a run.
 
     Parameters
@@ -91,12 +93,13 @@ class SimulationResult:
     diverged_at: object = None
     spectral_radius: float = float('nan')
 
-    def peaks(self):
+    def peaks(self) -> dict:
         """Return the peak summary (see :func:`peaks`)."""
         return peaks(self.drift, self.accel, self.command, self.stable)
 
 
-def simulate(building, sample_period, ground, design=None, actual_delay=0.0, force_limit=0.0):
+def simulate(building: ShearBuilding, sample_period: float, ground, design: Design | None = None,
+             actual_delay: float = 0.0, force_limit: float = 0.0) -> SimulationResult:
     """Simulate the closed loop under a ground motion.
 
     Parameters
@@ -123,9 +126,9 @@ def simulate(building, sample_period, ground, design=None, actual_delay=0.0, for
     a, b, e = building.state_space()
     ca, da = building.absolute_acceleration_output()
     integrator = SampleIntegrator(a, b, e, sample_period, ca, da)
-    n, r = building.n, building.r
+    n, r = building.n, building.n_actuators
     period_ns = integrator.period_ns
-    lag_ns = delay_ns(actual_delay, sample_period)
+    actual_delay_ns = delay_ns(actual_delay, sample_period)
     law = None if design is None else DelayCompensatedLaw(design, 2 * n, r)
     forces = ForceQueue(np.zeros(r))
 
@@ -144,7 +147,7 @@ def simulate(building, sample_period, ground, design=None, actual_delay=0.0, for
             commands[k] = law.command(z)
         start = k * period_ns
         # U(k) reaches the structure at kT + lambda.
-        forces.push(start + lag_ns, saturate(commands[k], force_limit))
+        forces.push(start + actual_delay_ns, saturate(commands[k], force_limit))
         segments = forces.segments(start, start + period_ns)
         applied[k] = segments[0][1]
         out = integrator.advance(z, ground[k], ground[k + 1], segments)

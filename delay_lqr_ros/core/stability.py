@@ -5,9 +5,12 @@ import math
 import numpy as np
 
 from .discretization import decompose_delay, discretize
+from .lqr import Design
+from .model import ShearBuilding
 
 
-def closed_loop_matrix(f, ga, gb, actual_l, design):
+def closed_loop_matrix(f: np.ndarray, ga: np.ndarray, gb: np.ndarray, actual_l: int,
+                       design: Design) -> np.ndarray:
     """Return the closed-loop transition matrix of design and delayed plant.
 
     Parameters
@@ -50,7 +53,8 @@ def closed_loop_matrix(f, ga, gb, actual_l, design):
     return closed
 
 
-def spectral_radius(building, sample_period, design, actual_delay):
+def spectral_radius(building: ShearBuilding, sample_period: float, design: Design,
+                    actual_delay: float) -> float:
     """Return the spectral radius of the closed loop (< 1: asymptotically stable).
 
     Parameters
@@ -67,13 +71,15 @@ def spectral_radius(building, sample_period, design, actual_delay):
     -------
     float
     """
-    lag, mbar = decompose_delay(actual_delay, sample_period)
+    actual_l, mbar = decompose_delay(actual_delay, sample_period)
     a, b, _ = building.state_space()
     f, ga, gb = discretize(a, b, sample_period, mbar)
-    return float(np.max(np.abs(np.linalg.eigvals(closed_loop_matrix(f, ga, gb, lag, design)))))
+    closed = closed_loop_matrix(f, ga, gb, actual_l, design)
+    return float(np.max(np.abs(np.linalg.eigvals(closed))))
 
 
-def delay_margin(building, sample_period, design, resolution=1e-6, search=1.0):
+def delay_margin(building: ShearBuilding, sample_period: float, design: Design,
+                 resolution: float = 1e-6, search: float = 1.0) -> float:
     """Return the largest actual delay up to which the design stays stable.
 
     The loop is stable for every actual delay in [design.delay, margin).

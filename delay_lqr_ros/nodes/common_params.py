@@ -77,7 +77,7 @@ def check_common(values, record_units=None, *, ground=False, method=None, **fiel
     record_units, ground, method
         As for core.setup_check.check_setup.
     **fields
-        Further core.config.Setup fields the node owns (``delay=...``, ``q=...``); the
+        Further core.config.Setup fields the node owns (``delay=...``, ``Q=...``); the
         others keep the Setup defaults.
 
     Returns

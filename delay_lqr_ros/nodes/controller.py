@@ -59,13 +59,13 @@ class ControllerNode(Node):
         """Take a validated configuration: at once when starting, else at the next sample."""
         if self._law is None:
             building = config.common.building
-            self._n, self._r = building.n, building.r
+            self._n, self._r = building.n, building.n_actuators
             self._read_state = state_format(self._n).reader(lambda msg: read_state(msg, self._n))
             self._command_wire = force_format(self._r)
             self._off = Design(delay=0.0, l=0, mbar=0.0, gain=np.zeros((self._r, 2 * self._n)))
             self._active = config
             self._law = DelayCompensatedLaw(self._law_design(config), 2 * self._n, self._r,
-                                            config.capacity)
+                                            config.max_l)
             self._log_design('design')
         elif changed & {*DESIGN_PARAMETERS, 'enabled'}:
             self._pending = config

@@ -22,10 +22,10 @@ def flat_weight(matrix):
 
 
 CONTROLLER_SPECS = COMMON_SPECS + (
-    Spec('q', DOUBLE_ARRAY, FromSetup(lambda s: flat_weight(s.q)),
+    Spec('q', DOUBLE_ARRAY, FromSetup(lambda s: flat_weight(s.Q)),
          'State weight Q: 2n diagonal entries, or the (2n)^2 entries of the full matrix '
          'row-major', constraints='symmetric positive semidefinite'),
-    Spec('r', DOUBLE_ARRAY, FromSetup(lambda s: flat_weight(s.r)),
+    Spec('r', DOUBLE_ARRAY, FromSetup(lambda s: flat_weight(s.R)),
          'Input weight R: r diagonal entries, or the r^2 entries of the full matrix row-major',
          constraints='symmetric positive definite'),
     Spec('design_delay', DOUBLE, FromSetup(lambda s: float(s.design_delay)),
@@ -49,7 +49,7 @@ class ControllerConfig:
 
     common: Common
     design: Design
-    capacity: int
+    max_l: int
     enabled: bool
 
 
@@ -67,17 +67,17 @@ def check_controller(values):
     Returns
     -------
     ControllerConfig
-        With the lqr.Design for the design delay and the number of past
-        commands to keep (enough for ``max_design_delay``).
+        With the lqr.Design for the design delay and ``max_l``, the whole periods of
+        ``max_design_delay`` (the number of past commands to keep).
     """
     delay = check_longest(values, 'design_delay', 'max_design_delay')
     building = building_of(values)
-    q = weight_matrix('q', values['q'], 2 * building.n)
-    r = weight_matrix('r', values['r'], building.r)
+    Q = weight_matrix('q', values['q'], 2 * building.n)
+    R = weight_matrix('r', values['r'], building.n_actuators)
     # On OpenBLAS's threads, a design leaves a worker spinning for about 0.1 s, on a core the
     # loop needs (a gain retuned mid-episode, or the episode that starts right after).
     with blas_single_threaded():
-        common, checked = check_common(values, method=values['gain_method'], q=q, r=r,
+        common, checked = check_common(values, method=values['gain_method'], Q=Q, R=R,
                                        design_delay=delay)
-    capacity, _ = decompose_delay(values['max_design_delay'], common.sample_period)
-    return ControllerConfig(common, checked.design, capacity, values['enabled'])
+    max_l, _ = decompose_delay(values['max_design_delay'], common.sample_period)
+    return ControllerConfig(common, checked.design, max_l, values['enabled'])

@@ -60,7 +60,7 @@ class DelayNode(Node):
             self._release_timer = self.create_timer(
                 self._config.common.sample_period, self._release, clock=self._wall,
                 autostart=False)
-        r = self._config.common.building.r
+        r = self._config.common.building.n_actuators
         wire = force_format(r)
         self._restamp = wire.restamp
         read = wire.reader(lambda msg: read_force(msg, r, topics.ACTUATOR_COMMAND))

@@ -35,7 +35,7 @@ class LockstepStepper(Stepper):
         self._clock_msg = ClockMsg()
         self._clock_period_ns = seconds_to_ns(config.clock_period)
         self._next_clock_ns = 0
-        self._forces = ForceQueue((0.0,) * config.common.building.r)
+        self._forces = ForceQueue((0.0,) * config.common.building.n_actuators)
         self._received = 0
 
     @property

@@ -57,7 +57,7 @@ class RealtimeStepper(Stepper):
         config = self._config
         start = self._wall.now().nanoseconds
         self._timeline = ForceTimeline(
-            config.common.building.r, self._period_ns, start,
+            config.common.building.n_actuators, self._period_ns, start,
             seconds_to_ns(config.watchdog_timeout), config.watchdog_action)
         self._running = True
         self._publish_sample(start)

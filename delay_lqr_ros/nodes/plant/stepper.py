@@ -65,7 +65,7 @@ class Stepper:
         self._integrator = SampleIntegrator(
             a, b, e, config.common.sample_period, self._ca, self._da)
         self._period_ns = self._integrator.period_ns
-        n, r = building.n, building.r
+        n, r = building.n, building.n_actuators
         self._state_wire, self._accel_wire = state_format(n), floor_acceleration_format(n)
         self._ground_wire = ground_format()
         self._read_force = force_format(r).reader(lambda msg: read_force(msg, r))

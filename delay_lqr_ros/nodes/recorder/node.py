@@ -71,7 +71,7 @@ class RecorderNode(Node):
         # per message.
         self._bag = self._open_bag(self._params.config.output_dir)
         building = self._params.config.common.building
-        n, r = building.n, building.r
+        n, r = building.n, building.n_actuators
         self._end = None
         self._graced = False
         self._result = None
@@ -135,7 +135,7 @@ class RecorderNode(Node):
         if self._log is None:
             common = config.common
             log = RealtimeLog if config.mode == REALTIME else EpisodeLog
-            self._log = log(common.building.n, common.building.r, common.period_ns)
+            self._log = log(common.building.n, common.building.n_actuators, common.period_ns)
 
     @property
     def dropped(self):
