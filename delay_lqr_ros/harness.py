@@ -10,16 +10,18 @@ live in a namespace of their own (``/delay_lqr_<pid>_<n>``, /clock included),
 so episodes running at the same time on one machine never see each other.
 """
 
+from collections.abc import Callable
 from dataclasses import replace
 import itertools
 import os
 import time
 
 from rclpy.context import Context
+from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from .core.blas import blas_single_threaded
-from .core.config import load_setup
+from .core.config import load_setup, Setup
 from .core.stability import spectral_radius
 from .nodes.common_params import LOCKSTEP, REALTIME
 from .nodes.controller import ControllerNode
@@ -45,8 +47,9 @@ RECORDER_GRACE = 5.0
 _episodes = itertools.count()
 
 
-def node_parameters(setup, *, control=True, method='predictor', output_dir='',
-                    use_sim_time=True, mode=LOCKSTEP, overrides=None):
+def node_parameters(setup: Setup, *, control: bool = True, method: str = 'predictor',
+                    output_dir: str = '', use_sim_time: bool = True, mode: str = LOCKSTEP,
+                    overrides: dict | None = None) -> dict[str, list[Parameter]]:
     """Return the parameters of each node for a set-up.
 
     Parameters
@@ -130,9 +133,10 @@ class Episode:
         **episode.node_options)`` makes another controller for this episode.
     """
 
-    def __init__(self, setup, *, control=True, method='predictor', executor=None,
-                 namespace=None, output_dir='', use_sim_time=True, mode=LOCKSTEP,
-                 overrides=None):
+    def __init__(self, setup: Setup, *, control: bool = True, method: str = 'predictor',
+                 executor: str | None = None, namespace: str | None = None,
+                 output_dir: str = '', use_sim_time: bool = True, mode: str = LOCKSTEP,
+                 overrides: dict | None = None):
         self.setup = setup
         if namespace is None:
             namespace = f'/delay_lqr_{os.getpid()}_{next(_episodes)}'
@@ -162,13 +166,13 @@ class Episode:
             self.close()
             raise
 
-    def add_node(self, node):
+    def add_node(self, node: Node) -> Node:
         """Spin ``node`` with the episode's nodes (create it with ``context=episode.context``)."""
         self._nodes.append(node)
         self.executor.add_node(node)
         return node
 
-    def remove_node(self, node):
+    def remove_node(self, node: Node) -> None:
         """Stop spinning ``node`` (a node failing mid-episode); it is destroyed on close.
 
         The executor may still run the callbacks of events that came in
@@ -178,7 +182,7 @@ class Episode:
         self._nodes.remove(node)
         self._removed.append(node)
 
-    def spin_until(self, condition, timeout=60.0):
+    def spin_until(self, condition: Callable[[], bool], timeout: float = 60.0) -> bool:
         """Spin until ``condition()`` is true; return False if ``timeout`` [s] passed first."""
         deadline = time.monotonic() + timeout
         while not condition():
@@ -187,7 +191,7 @@ class Episode:
             self.executor.spin_once(timeout_sec=0.05)
         return True
 
-    def run(self, timeout=60.0):
+    def run(self, timeout: float = 60.0) -> EpisodeResult:
         """Spin until the recorder has the whole episode.
 
         Parameters
@@ -232,13 +236,13 @@ class Episode:
                        spectral_radius=rho, wall_time=wall_time, dropped=self.dropped)
 
     @property
-    def dropped(self):
+    def dropped(self) -> dict:
         """Messages dropped so far, ``{node: {topic: {reason: count}}}`` (nodes with drops)."""
         nodes = {'plant': self.plant, 'controller': self.controller, 'delay': self.delay,
                  'recorder': self.recorder}
         return {name: node.dropped for name, node in nodes.items() if node.dropped}
 
-    def close(self):
+    def close(self) -> None:
         """Destroy the nodes and shut the context down."""
         executor = getattr(self, 'executor', None)
         if executor is not None:
@@ -256,9 +260,10 @@ class Episode:
         self.close()
 
 
-def run_episode(setup=None, *, control=True, method='predictor', executor=None, timeout=60.0,
-                namespace=None, output_dir='', use_sim_time=True, mode=LOCKSTEP, overrides=None,
-                **changes):
+def run_episode(setup: Setup | None = None, *, control: bool = True, method: str = 'predictor',
+                executor: str | None = None, timeout: float = 60.0, namespace: str | None = None,
+                output_dir: str = '', use_sim_time: bool = True, mode: str = LOCKSTEP,
+                overrides: dict | None = None, **changes) -> EpisodeResult:
     """Run one episode through the plant, controller, delay and recorder nodes.
 
     Parameters
