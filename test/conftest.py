@@ -153,6 +153,41 @@ def ground(setup):
     return episode_ground(setup.record, setup.pga_g, setup.duration, setup.sample_period)
 
 
+def reference_peaks(setup, design_delay, delay, *, duration=None, R=None):
+    """
+    Return the peaks of one episode by the core's exact simulation: the tests' reference run.
+
+    Parameters
+    ----------
+    setup : delay_lqr_ros.core.config.Setup
+        Building, sample period, weights and ground motion.
+    design_delay : float or None
+        Delay the gain is designed for [s]; None for no control.
+    delay : float
+        Actual delay [s].
+    duration : float, optional
+        Episode length [s] (default: the set-up's).
+    R : array_like, optional
+        Control weight used instead of the set-up's.
+
+    Returns
+    -------
+    dict
+        ``simulate(...).peaks()``, in SI units.
+
+    """
+    from delay_lqr_ros.core.ground_motion import episode_ground
+    from delay_lqr_ros.core.lqr import design_gain
+    from delay_lqr_ros.core.simulation import simulate
+
+    ground = episode_ground(setup.record, setup.pga_g,
+                            setup.duration if duration is None else duration, setup.sample_period)
+    design = None if design_delay is None else design_gain(
+        setup.building, setup.sample_period, setup.Q, setup.R if R is None else np.asarray(R),
+        design_delay)
+    return simulate(setup.building, setup.sample_period, ground, design, delay).peaks()
+
+
 @pytest.fixture(scope='session')
 def floor_model():
     """Return a function giving the textbook floor-coordinate M, C, K of a shear building."""

@@ -6,14 +6,12 @@ import io
 import json
 import xml.etree.ElementTree as ElementTree
 
-from conftest import require_rclpy
+from conftest import reference_peaks, require_rclpy
 import numpy as np
 import pytest
 
 from delay_lqr_ros import cli
-from delay_lqr_ros.core.ground_motion import episode_ground
 from delay_lqr_ros.core.lqr import design_gain
-from delay_lqr_ros.core.simulation import simulate
 from delay_lqr_ros.core.stability import delay_margin, spectral_radius
 
 T = 0.002
@@ -43,11 +41,8 @@ def table_files(tmp_path_factory):
     return run_json('table', '--engine', 'core', '--csv', str(path)), path
 
 
-def direct_peaks_cm(setup, design_delay, delay, duration=8.0, r=None):
-    ground = episode_ground(setup.record, setup.pga_g, duration, T)
-    design = None if design_delay is None else design_gain(
-        setup.building, T, setup.Q, setup.R if r is None else np.array(r), design_delay)
-    peaks = simulate(setup.building, T, ground, design, delay).peaks()
+def direct_peaks_cm(setup, design_delay, delay, duration=8.0, R=None):
+    peaks = reference_peaks(setup, design_delay, delay, duration=duration, R=R)
     return {'drift_cm': [100 * v for v in peaks['drift_m']],
             'accel_cm_s2': [100 * v for v in peaks['accel_m_s2']],
             'force_N': peaks['force_N'], 'stable': peaks['stable']}
@@ -70,7 +65,7 @@ def test_table_json_equals_direct_simulations(setup, table_files):
         assert set(row['peaks']) == {'drift_cm', 'accel_cm_s2', 'force_N', 'stable'}
         assert set(row['paper']) == {'drift_cm', 'accel_cm_s2', 'force_N'}
         assert row['peaks'] == direct_peaks_cm(setup, row['design_delay_s'], row['delay_s'],
-                                               r=row['r'])
+                                               R=row['r'])
     forces = {row['case']: row['paper']['force_N'] for row in table}
     assert forces == {'no control': None, 'DLQR': 3920, 'lambda 0.16 s': 4299,
                       'lambda 0.2 s': 3804, 'lambda 0.159 s': 4297, 'lambda 0.199 s': 3817,
@@ -102,6 +97,7 @@ def test_table_text_shows_ours_beside_the_papers():
     assert '3920' in dlqr and '0.10' in dlqr
 
 
+@pytest.mark.ros
 def test_table_ros_engine_equals_core(capfd):
     require_rclpy()
     # Through pytest's fd capture: rclpy's EventsExecutor needs a real sys.stderr (fileno).

@@ -5,6 +5,7 @@ import math
 import numpy as np
 import pytest
 
+from conftest import reference_peaks
 from delay_lqr_ros import experiments
 from delay_lqr_ros.core.lqr import design_gain
 from delay_lqr_ros.core.simulation import simulate
@@ -16,12 +17,6 @@ T = 0.002
 @pytest.fixture(scope='module')
 def table(setup):
     return {row.case: row for row in experiments.table1(setup, engine='core')}
-
-
-def direct_peaks(setup, ground, design_delay, delay, r=None):
-    design = None if design_delay is None else design_gain(
-        setup.building, T, setup.Q, setup.R if r is None else r, design_delay)
-    return simulate(setup.building, T, ground, design, delay).peaks()
 
 
 def test_table_has_the_papers_columns_in_order(table):
@@ -39,14 +34,14 @@ def test_table_has_the_papers_columns_in_order(table):
 def test_table_rows_equal_direct_simulations(setup, ground, table, case, design_delay, delay):
     row = table[case]
     assert (row.design_delay, row.delay) == (design_delay, delay)
-    assert row.peaks == direct_peaks(setup, ground, design_delay, delay)
+    assert row.peaks == reference_peaks(setup, design_delay, delay)
 
 
 def test_dlqr_star_has_the_peak_force_of_the_02_s_run(setup, ground, table):
     star = table['DLQR*']
     target = table['lambda 0.2 s'].peaks['force_N']
     assert star.peaks['force_N'] == pytest.approx(target, rel=1e-6)
-    assert star.peaks == direct_peaks(setup, ground, 0.0, 0.0, r=star.r)
+    assert star.peaks == reference_peaks(setup, 0.0, 0.0, R=star.r)
     # A weaker controller than DLQR: the plain DLQR force is higher than the target.
     assert table['DLQR'].peaks['force_N'] > target and star.r[0, 0] > setup.R[0, 0]
 
@@ -66,11 +61,11 @@ def test_compensated_designs_stable_for_all_201_delays_up_to_04_s(setup, ground)
     assert len(delays) == 201 and delays[-1] == pytest.approx(0.4)
     runs = experiments.delay_sweep(setup, delays, matched=True)
     assert all(run['stable'] for run in runs)
-    uncontrolled = direct_peaks(setup, ground, None, 0.0)
+    uncontrolled = reference_peaks(setup, None, 0.0)
     # Every compensated run reduces the first-story drift of the uncontrolled building.
     assert max(run['drift_m'][0] for run in runs) < uncontrolled['drift_m'][0]
     at_02 = runs[int(np.argmin(np.abs(delays - 0.2)))]
-    direct = direct_peaks(setup, ground, 0.2, 0.2)
+    direct = reference_peaks(setup, 0.2, 0.2)
     for key in ('drift_m', 'accel_m_s2', 'force_N'):
         np.testing.assert_allclose(at_02[key], direct[key], rtol=1e-9)
 

@@ -18,6 +18,7 @@ import pytest
 from conftest import require_rclpy
 
 require_rclpy()
+pytestmark = pytest.mark.ros
 
 from rclpy.parameter import Parameter  # noqa: E402
 

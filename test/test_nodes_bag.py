@@ -20,6 +20,7 @@ import yaml
 from conftest import require_rclpy
 
 require_rclpy()
+pytestmark = pytest.mark.ros
 
 from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
 from sensor_msgs.msg import Imu, JointState  # noqa: E402

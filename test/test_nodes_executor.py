@@ -10,6 +10,7 @@ import pytest
 from conftest import require_rclpy
 
 require_rclpy()
+pytestmark = pytest.mark.ros
 
 from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor  # noqa: E402
 

@@ -17,6 +17,7 @@ import pytest
 from conftest import require_rclpy
 
 require_rclpy()
+pytestmark = pytest.mark.ros
 
 from rclpy.node import Node  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402

@@ -34,6 +34,7 @@ import yaml
 from conftest import require_rclpy
 
 require_rclpy()
+pytestmark = pytest.mark.ros
 
 from delay_lqr_ros.core.config import default_config_path, load_setup  # noqa: E402
 from delay_lqr_ros.core.ground_motion import episode_ground  # noqa: E402

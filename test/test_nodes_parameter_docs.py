@@ -2,9 +2,12 @@
 
 import pathlib
 
+import pytest
+
 from conftest import require_rclpy
 
 require_rclpy()
+pytestmark = pytest.mark.ros
 
 from delay_lqr_ros.nodes import parameter_docs  # noqa: E402
 

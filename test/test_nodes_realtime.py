@@ -40,6 +40,7 @@ import yaml
 from conftest import require_rclpy
 
 require_rclpy()
+pytestmark = pytest.mark.ros
 
 from delay_lqr_ros.core.config import default_config_path  # noqa: E402
 from delay_lqr_ros.core.discretization import decompose_delay, discretize  # noqa: E402

@@ -9,6 +9,7 @@ import pytest
 from conftest import require_rclpy
 
 require_rclpy()
+pytestmark = pytest.mark.ros
 
 from delay_lqr_ros.core.simulation import peaks  # noqa: E402
 from delay_lqr_ros.nodes.recorder.files import write_files  # noqa: E402

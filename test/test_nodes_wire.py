@@ -5,7 +5,10 @@ import struct
 import numpy as np
 import pytest
 
-pytest.importorskip('rclpy')
+from conftest import require_rclpy
+
+require_rclpy()
+pytestmark = pytest.mark.ros
 
 from hypothesis import given, settings, strategies as st  # noqa: E402
 from rclpy.node import Node  # noqa: E402

@@ -1,0 +1,71 @@
+"""The recorder's real-time log, without ROS: commands paired with releases, gaps, stamps."""
+
+import numpy as np
+import pytest
+
+from delay_lqr_ros.nodes.recorder.log import pair_releases, RealtimeLog, RecordingError, runs
+
+T = 2_000_000
+START = 1_700_000_000_000_000_000
+MS = 1_000_000
+
+
+def force(value):
+    return np.array([float(value)])
+
+
+def test_applied_forces_are_paired_with_the_commands_they_forward():
+    commands = [(0, force(1)), (T, force(2)), (2 * T, force(3)), (3 * T, force(4))]
+    # The recorder missed the release of 2; the others were released after 5, 6 and 7 ms.
+    applied = [(5 * MS, force(1)), (2 * T + 6 * MS, force(3)), (3 * T + 7 * MS, force(4))]
+    assert pair_releases(commands, applied) == [(0, 0), (2, 1), (3, 2)]
+
+
+def test_runs_of_consecutive_samples():
+    assert runs([]) == []
+    assert runs([3, 4, 5, 9, 11, 12]) == [[3, 5], [9, 9], [11, 12]]
+
+
+def make_log(samples, commanded):
+    log = RealtimeLog(1, 1, T)
+    for k in range(samples):
+        log.add('state', START + k * T, np.array([0.1 * k, 0.0]))
+        log.add('accel', START + k * T, np.array([k + 0.5]))
+        log.add('ground', START + k * T, -1.0 * k)
+        if k in commanded:
+            log.add('command', START + k * T, force(10 * k))
+            log.add('applied', START + k * T + 3 * MS, force(10 * k))
+    return log
+
+
+def test_the_realtime_log_is_episode_relative_with_command_gaps():
+    commanded = [0, 1, 2, 6, 7]
+    latencies = [100_000 * (i + 1) for i in range(len(commanded))]
+    result = make_log(8, commanded).result(
+        8, realtime={'start_ns': START, 'arrival_latencies_ns': latencies})
+    np.testing.assert_array_equal(result.time, np.arange(8) * 0.002)
+    np.testing.assert_array_equal(result.drift[:, 0], 0.1 * np.arange(8))
+    expected = [10.0 * k if k in commanded else 0.0 for k in range(8)]
+    np.testing.assert_array_equal(result.command[:, 0], expected)
+    # Force released 3 ms = 1.5 T after U(k): U(k) acts from sample k + 2 on.
+    acting = [0.0, 0.0, 0.0, 10.0, 20.0, 20.0, 20.0, 20.0]
+    np.testing.assert_array_equal(result.applied[:, 0], acting)
+    assert result.realtime['command_gaps'] == [[3, 5]]
+    assert result.realtime['command_to_release_s']['max_s'] == pytest.approx(0.003)
+    assert result.realtime['command_to_release_s']['count'] == len(commanded)
+    assert result.summary()['realtime']['start_ns'] == START
+    assert 'arrival_latencies_ns' not in result.realtime
+    # Command-to-arrival: 3 ms to the release, then the plant's latency of that arrival.
+    arrived = np.full(8, np.nan)
+    arrived[commanded] = [0.003 + latency / 1e9 for latency in latencies]
+    np.testing.assert_allclose(result.applied_delay, arrived, rtol=0, atol=1e-15)
+    assert result.realtime['command_to_arrival_s']['max_s'] == pytest.approx(0.0035)
+
+
+def test_the_realtime_log_refuses_a_sample_off_its_instant():
+    log = make_log(3, [0, 1, 2])
+    log.add('state', START + 3 * T + 1, np.array([0.0, 0.0]))
+    log.add('accel', START + 3 * T, np.array([0.0]))
+    log.add('ground', START + 3 * T, 0.0)
+    with pytest.raises(RecordingError, match='state: sample 3'):
+        log.result(4, realtime={'start_ns': START})
