@@ -88,7 +88,7 @@ def run_processes(setup, delay, workdir):
     document['/**/controller']['ros__parameters']['design_delay'] = delay
     document['/**/delay']['ros__parameters']['delay'] = delay
     out = pathlib.Path(workdir) / 'out'
-    document['/**/recorder']['ros__parameters']['output_dir'] = str(out)
+    document['/**/recorder'] = {'ros__parameters': {'output_dir': str(out)}}
     params = pathlib.Path(workdir) / 'params.yaml'
     params.write_text(yaml.safe_dump(document))
     processes = {

@@ -1,4 +1,4 @@
-"""Sweep wall time: the batched core (simulate_many) against a loop of simulate calls.
+"""Sweep and margin wall time: the batched core against a loop of simulate calls.
 
 Prints, for the sweeps of the paper's Figure 3 (no-delay design, 101 actual
 delays 0..0.01 s) and Figure 4 (design = actual, 201 delays 0..0.4 s), the wall
@@ -7,6 +7,12 @@ core.simulation.simulate over the same cases (same gains, one run each), the
 speed-up, the cases per second and the largest relative difference between
 the two sets of peaks.  Both run with single-threaded BLAS, as the batched
 sweep does.
+
+Then, for designs of 0, 0.2 and 1 s, the wall time of ``delay-lqr margin``'s
+core.stability.delay_margin (best of --repeat) against the same scan and
+bisection with the eigenvalues of the whole closed-loop matrix at every step
+(what delay_margin did before its Nyquist test), and the two margins'
+difference.
 
     python bench/bench_sweeps.py [--repeat N] [--loop-every K]
 
@@ -24,7 +30,11 @@ from delay_lqr_ros.core.batch import design_gains
 from delay_lqr_ros.core.blas import blas_single_threaded
 from delay_lqr_ros.core.config import load_setup
 from delay_lqr_ros.core.ground_motion import episode_ground
+from delay_lqr_ros.core.lqr import design_gain
 from delay_lqr_ros.core.simulation import simulate
+from delay_lqr_ros.core.stability import delay_margin, spectral_radius
+
+MARGIN_DESIGNS = (0.0, 0.2, 1.0)
 
 
 def best_time(func, repeat):
@@ -45,6 +55,26 @@ def largest_difference(batched, single):
         scale = np.where(b == 0, 1.0, np.abs(b))
         worst = max(worst, float(np.max(np.abs(a - b) / scale)))
     return worst
+
+
+def eigenvalue_margin(setup, design):
+    """Return delay_margin's answer from the whole matrix's eigenvalues at every step."""
+    return delay_margin(setup.building, setup.sample_period, design, stable=lambda delay: (
+        spectral_radius(setup.building, setup.sample_period, design, delay) < 1.0))
+
+
+def margins(setup, repeat):
+    """Time delay_margin against eigenvalue_margin; print their table."""
+    print(f'\n{"margin of a design":26s} {"margin [s]":>10s} {"fast [s]":>9s} '
+          f'{"eigenvalues [s]":>15s} {"speed-up":>8s} {"difference [s]":>14s}')
+    with blas_single_threaded():
+        for delay in MARGIN_DESIGNS:
+            design = design_gain(setup.building, setup.sample_period, setup.Q, setup.R, delay)
+            t_fast, fast = best_time(
+                lambda: delay_margin(setup.building, setup.sample_period, design), repeat)
+            t_eig, slow = best_time(lambda: eigenvalue_margin(setup, design), 1)
+            print(f'{f"design delay {delay:g} s":26s} {fast:10.6f} {t_fast:9.3f} {t_eig:15.1f} '
+                  f'{t_eig / t_fast:7.0f}x {abs(fast - slow):14.1e}')
 
 
 def main():
@@ -77,6 +107,7 @@ def main():
         print(f'{name:26s} {len(delays):5d} {setup.n_samples:7d} {t_batch:11.2f} '
               f'{t_loop:9.1f} {t_loop / t_batch:7.0f}x {len(delays) / t_batch:15.0f} '
               f'{len(delays) / t_loop:12.1f} {diff:12.1e}')
+    margins(setup, args.repeat)
 
 
 if __name__ == '__main__':

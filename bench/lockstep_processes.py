@@ -155,7 +155,7 @@ def run_stack_processes(setup, reference, sim_time, workdir, timeout, wire_forma
     document['/**/plant']['ros__parameters'].update(duration=setup.duration,
                                                     wait_for_recorder=True)
     output = pathlib.Path(workdir) / f'stack_{next(run_ids)}'
-    document['/**/recorder']['ros__parameters']['output_dir'] = str(output)
+    document['/**/recorder'] = {'ros__parameters': {'output_dir': str(output)}}
     params = output.with_suffix('.yaml')
     params.write_text(yaml.safe_dump(document))
     commands = {name: [sys.executable, '-m', f'delay_lqr_ros.nodes.{name}', '--ros-args',

@@ -10,9 +10,11 @@ paper (see :mod:`delay_lqr_ros.experiments`).
 """
 
 import argparse
+import contextlib
 import csv
 import json
 import math
+import os
 import sys
 import warnings
 
@@ -20,13 +22,19 @@ import numpy as np
 
 from . import experiments
 from .core.config import load_setup
+from .core.ground_motion import load_record
 from .core.lqr import design_gain, METHODS, weight_matrix
 from .core.setup_check import check_delays, check_setup
+from .core.simulation import saturate
 from .core.stability import delay_margin
-from .experiments import ENGINES, episode_peaks, episode_run
+from .experiments import ENGINES, episode_run
 
 MAX_GRID = 10_000
 """Most delays of a ``sweep`` or of each axis of a ``map``."""
+PROGRESS_AFTER = 2.0
+"""Wall time [s] after which a command shows its progress bar (on a terminal only)."""
+INTERRUPTED = 130
+"""Exit status after Ctrl-C (128 + SIGINT)."""
 
 
 class CliError(Exception):
@@ -40,15 +48,22 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f'{self.prog}: error: {message} (see --help)\n')
 
 
-def _seconds(text):
-    """Parse a non-negative duration in seconds."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'expected seconds, got {text!r}') from None
-    if not (math.isfinite(value) and value >= 0):
-        raise argparse.ArgumentTypeError(f'expected a finite number of seconds >= 0, got {text}')
-    return value
+def _non_negative(what, unit):
+    """Return a parser of a finite number >= 0 of ``unit``, named ``what`` in its errors."""
+    def parse(text):
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f'expected {what}, got {text!r}') from None
+        if not (math.isfinite(value) and value >= 0):
+            raise argparse.ArgumentTypeError(f'expected a finite {unit} >= 0, got {text}')
+        return value
+
+    return parse
+
+
+_seconds = _non_negative('seconds', 'number of seconds')
+_newtons = _non_negative('a force in N', 'force in N')
 
 
 def _positive(text):
@@ -103,6 +118,8 @@ def _common_options():
     group.add_argument('--method', choices=METHODS, default='predictor',
                        help='gain synthesis: closed-form predictor (default) or augmented DARE')
     group.add_argument('--json', action='store_true', help='print JSON (SI units)')
+    group.add_argument('--verbose', action='store_true',
+                       help="show the ROS 2 nodes' INFO logs (default: WARN and above)")
     return common
 
 
@@ -131,6 +148,8 @@ def build_parser():
     run = sub.add_parser('run', parents=[common],
                          help='the four ROS 2 nodes in one process through the episode')
     _episode_options(run)
+    run.add_argument('--output-dir', metavar='DIR',
+                     help="the recorder's summary.json, histories.csv and MCAP bag go here")
     run.set_defaults(handler=_run)
     _paper_commands(sub, common)
     return parser
@@ -197,7 +216,7 @@ def _episode_options(parser):
     parser.add_argument('--delay', type=_seconds, metavar='S',
                         help='actual actuator delay, s (default: the design delay)')
     parser.add_argument('--no-control', action='store_true', help='uncontrolled building')
-    parser.add_argument('--force-limit', type=_seconds, metavar='N',
+    parser.add_argument('--force-limit', type=_newtons, metavar='N',
                         help='actuator force limit, N (0 = none)')
 
 
@@ -234,7 +253,19 @@ def setup_from_args(args):
     check_delays([setup.design_delay], setup.sample_period, '--design-delay')
     check_delays([setup.delay], setup.sample_period, '--delay')
     check_setup(setup)
+    _warn_past_the_record(args, setup)
     return setup
+
+
+def _warn_past_the_record(args, setup):
+    """Say on stderr if the episode runs past the end of its record (the ground then rests)."""
+    motion = load_record(setup.record)
+    beyond = setup.duration - motion.duration
+    if beyond > 1e-9 * setup.duration:
+        print(f'delay-lqr {args.command}: warning: the episode ({setup.duration:g} s) runs '
+              f'{beyond:.6g} s past the end of the record {motion.name!r} '
+              f'({motion.duration:g} s): the ground is at rest for those {beyond:.6g} s',
+              file=sys.stderr)
 
 
 def _grid(setup, values, what):
@@ -282,25 +313,63 @@ def peaks_json(peaks):
 
 
 def peak_table(peaks):
-    """Format peaks as the per-story table printed by ``simulate`` and ``run``."""
+    """Format peaks as the per-story table printed by ``simulate`` and ``run``.
+
+    ``peaks`` as :func:`peaks_json`, with ``applied_force_N`` if the force that
+    reached the structure is known.
+    """
     rows = ['story  drift [cm]  accel [cm/s^2]']
     for i, (x, a) in enumerate(zip(peaks['drift_cm'], peaks['accel_cm_s2']), start=1):
         rows.append(f'{i:5d}  {x:10.3f}  {a:14.1f}')
-    rows.append(f'peak force {peaks["force_N"]:.0f} N, stable: '
-                f'{"yes" if peaks["stable"] else "no"}')
+    applied = peaks.get('applied_force_N')
+    rows.append(f'peak force: commanded {peaks["force_N"]:.0f} N'
+                + ('' if applied is None else f', applied {applied:.0f} N')
+                + f'; stable: {"yes" if peaks["stable"] else "no"}')
     return '\n'.join(rows)
 
 
+def _with_applied(peaks, result, force_limit):
+    """Add the peak force that reached the structure (after the force limit) to peaks."""
+    applied = saturate(np.asarray(result.applied, dtype=float), force_limit)
+    return {**peaks, 'applied_force_N': float(np.max(np.abs(applied))) if applied.size else 0.0}
+
+
+def _ros_options(args):
+    """Return the harness options of the ROS engine for the command line."""
+    return {'log_level': 'info' if args.verbose else 'warn'}
+
+
+@contextlib.contextmanager
+def _episode_bar(args, setup):
+    """Give the ROS engine's options with a progress bar of the episode's samples."""
+    with _progress_bar(args, setup.n_samples, 'episode') as bar:
+        def progress(sample):
+            bar.update(sample - bar.n)
+
+        yield {**_ros_options(args), 'progress': progress}
+
+
 def _simulate(args, setup):
-    peaks = peaks_json(episode_peaks(setup, not args.no_control, args.method, args.engine))
+    if args.engine == 'ros':
+        with _episode_bar(args, setup) as options:
+            result = episode_run(setup, not args.no_control, args.method, 'ros', **options)
+    else:
+        result = episode_run(setup, not args.no_control, args.method, 'core')
+    peaks = _with_applied(peaks_json(result.peaks()), result, setup.force_limit)
     return peaks if args.json else peak_table(peaks)
 
 
 def _run(args, setup):
-    result = episode_run(setup, not args.no_control, args.method, 'ros')
-    output = {**peaks_json(result.peaks()), 'samples': result.samples, 'reason': result.reason,
+    output_dir = _output_dir(args.output_dir) if args.output_dir else ''
+    with _episode_bar(args, setup) as options:
+        result = episode_run(setup, not args.no_control, args.method, 'ros',
+                             output_dir=output_dir, **options)
+    output = {**_with_applied(peaks_json(result.peaks()), result, setup.force_limit),
+              'samples': result.samples, 'reason': result.reason,
               'saturated_samples': result.saturated_samples,
               'dropped': getattr(result, 'dropped', {})}
+    if output_dir:
+        output['output_dir'] = output_dir
     if args.json:
         return output
     limit = (f'force limit {setup.force_limit:g} N reached in {result.saturated_samples} '
@@ -308,8 +377,23 @@ def _run(args, setup):
     dropped = '; '.join(
         f'{node} {topic} {reason} x{count}' for node, topics in output['dropped'].items()
         for topic, reasons in topics.items() for reason, count in reasons.items())
-    return '\n'.join([peak_table(output), f'{result.samples} samples ({result.reason}), '
-                      f'{limit}; dropped messages: {dropped or "none"}'])
+    lines = [peak_table(output), f'{result.samples} samples ({result.reason}), '
+             f'{limit}; dropped messages: {dropped or "none"}']
+    if output_dir:
+        lines.append(f'recorded in {output_dir}: summary.json, histories.csv, bag')
+    return '\n'.join(lines)
+
+
+def _output_dir(path):
+    """Return --output-dir as an absolute path, created if missing; CliError if it cannot be."""
+    try:
+        os.makedirs(path, exist_ok=True)
+    except OSError as exc:
+        raise CliError(f'--output-dir {path}: cannot create the directory '
+                       f'({exc.strerror})') from exc
+    if not os.access(path, os.W_OK):
+        raise CliError(f'--output-dir {path}: the directory is not writable')
+    return os.path.abspath(path)
 
 
 def _deviation(ours, paper):
@@ -348,8 +432,9 @@ def _number(value, spec):
     return format(value, spec) if value is not None else '-'.rjust(len(format(0.0, spec)))
 
 
-def _table_text(table):
-    lines = ["Table 1: peak responses, ours beside the paper's (dev = ours / paper - 1)",
+def _table_text(table, record):
+    lines = ["Table 1: peak responses, ours beside the paper's (dev = ours / paper - 1); "
+             f'record {record}',
              f'{"case":15s} {"design":>6s} {"delay":>6s} {"story":>5s}  {"drift [cm]":^22s}  '
              f'{"accel [cm/s^2]":^22s}  {"force [N]":^22s}',
              f'{"":15s} {"[s]":>6s} {"[s]":>6s} {"":5s}  ' + '  '.join(
@@ -374,14 +459,19 @@ def _table_text(table):
 
 
 def _write_csv(path, header, rows):
-    """Write a CSV file; an unwritable path is a CliError naming it."""
+    """Write a CSV file whole or not at all; an unwritable path is a CliError naming it."""
+    partial = f'{path}.partial'
     try:
-        with open(path, 'w', newline='') as stream:
+        with open(partial, 'w', newline='') as stream:
             writer = csv.writer(stream)
             writer.writerow(header)
             writer.writerows(['' if v is None else v for v in row] for row in rows)
+        os.replace(partial, path)
     except OSError as exc:
         raise CliError(f'--csv {path}: cannot write the file ({exc.strerror})') from exc
+    finally:
+        if os.path.exists(partial):
+            os.remove(partial)
 
 
 def _written(args, text):
@@ -392,16 +482,20 @@ def _written(args, text):
 
 
 def _table(args, setup):
-    table = _table_json(experiments.table1(setup, args.engine, args.method))
+    options = _ros_options(args) if args.engine == 'ros' else {}
+    with _progress_bar(args, experiments.TABLE1_STEPS, 'Table 1') as bar:
+        rows = experiments.table1(setup, args.engine, args.method, bar.update, **options)
+    table = _table_json(rows)
     if args.csv:
         _write_csv(args.csv, *_table_csv_rows(table))
-    return table if args.json else _written(args, _table_text(table))
+    return table if args.json else _written(args, _table_text(table, setup.record))
 
 
 def _progress_bar(args, total, what):
+    """Return a tqdm bar on stderr, shown on a terminal once PROGRESS_AFTER has passed."""
     from tqdm import tqdm
     return tqdm(total=total, desc=what, unit='step', file=sys.stderr, leave=False,
-                disable=args.json or not sys.stderr.isatty())
+                delay=PROGRESS_AFTER, disable=args.json or not sys.stderr.isatty())
 
 
 def _sweep(args, setup):
@@ -420,8 +514,10 @@ def _sweep(args, setup):
     if args.plot:
         from .plots import plot_sweep
         if matched:
+            fractional = (f', m\u0304 = {args.fractional:g} s (λ = lT - {args.fractional:g} s)'
+                          if args.fractional else ', m\u0304 = 0 (λ = lT)')
             extra = {'references': experiments.reference_peaks(setup, args.method),
-                     'title': 'compensated controllers, design delay = actual delay'}
+                     'title': 'compensated, design delay = actual delay' + fractional}
         else:
             extra = {'margin': experiments.design_margin(setup, args.method),
                      'title': f'controller designed for {setup.design_delay:g} s delay'}
@@ -466,7 +562,9 @@ def _sweep_text(rows):
 
 
 def _history(args, setup):
-    runs = experiments.time_histories(setup, args.delay, args.dlqr == 'tuned', args.method)
+    with _progress_bar(args, experiments.HISTORY_STEPS, 'Figure 5') as bar:
+        runs = experiments.time_histories(setup, args.delay, args.dlqr == 'tuned', args.method,
+                                          bar.update)
     story = min(3, setup.building.n)
     if args.csv:
         header, columns = ['time_s'], [runs[0][2].time]
@@ -495,7 +593,9 @@ def _history(args, setup):
 def _map(args, setup):
     designs = _grid(setup, args.design_delays, '--design-delays')
     actuals = _grid(setup, args.actual_delays, '--actual-delays')
-    radius, margin = experiments.stability_map(setup, designs, actuals, args.method)
+    with _progress_bar(args, 2 * len(designs), 'map') as bar:
+        radius, margin = experiments.stability_map(setup, designs, actuals, args.method,
+                                                   bar.update)
     if args.csv:
         _write_csv(args.csv, ['design_delay_s', 'actual_delay_s', 'spectral_radius',
                               'margin_s'],
@@ -509,13 +609,18 @@ def _map(args, setup):
         return {'design_delays_s': designs.tolist(), 'actual_delays_s': actuals.tolist(),
                 'spectral_radius': radius.tolist(),
                 'margin_s': [m if math.isfinite(m) else None for m in margin]}
-    lines = [f'{"design [s]":>10s}  {"margin [s]":>10s}  lowest .. highest stable actual delay '
-             'of the grid [s]']
+    lines = [f'{"design [s]":>10s}  {"margin [s]":>10s}  stable actual delays of the grid [s] '
+             '(each run of neighbouring stable grid points)']
     for d, m, rho in zip(designs, margin, radius):
-        stable = actuals[rho < 1.0]
-        where = f'{stable.min():.4f} .. {stable.max():.4f}' if stable.size else 'none'
-        lines.append(f'{d:10.4f}  {m:10.6f}  {where}')
+        lines.append(f'{d:10.4f}  {m:10.6f}  {_stable_intervals(actuals, rho < 1.0)}')
     return _written(args, '\n'.join(lines))
+
+
+def _stable_intervals(delays, stable):
+    """Return the runs of stable grid delays as 'a .. b, c .. d' ('none' if there are none)."""
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], stable.astype(int), [0]])))
+    runs = [(delays[start], delays[stop - 1]) for start, stop in zip(edges[::2], edges[1::2])]
+    return ', '.join(f'{a:.4f} .. {b:.4f}' for a, b in runs) or 'none'
 
 
 def main(argv=None):
@@ -536,6 +641,10 @@ def main(argv=None):
     except (CliError, ValueError, TimeoutError) as exc:
         print(f'delay-lqr {args.command}: error: {exc}', file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        # Files are written whole once a command is done, so none is left half-written.
+        print(f'delay-lqr {args.command}: interrupted; no results written', file=sys.stderr)
+        return INTERRUPTED
     print(json.dumps(output) if args.json else output)
     return 0
 

@@ -64,6 +64,10 @@ TABLE1_CASES = (
 DLQR_STAR = 'DLQR*'
 DLQR_STAR_TARGET = 'lambda 0.2 s'
 """DLQR* has the peak force of this case (paper sect. 6: U = 3804 N, that of lambda = 0.2 s)."""
+TABLE1_STEPS = len(TABLE1_CASES) + 2
+"""Progress steps of :func:`table1`: its cases, the tuning of R for DLQR*, and DLQR*."""
+HISTORY_STEPS = 4
+"""Progress steps of :func:`time_histories`: its three runs and the tuning of R."""
 
 FIXED_SWEEP = (0.0, 0.01, 101)
 """Figure 3: actual delays [s] from, to, count (0 <= lambda <= 0.01 s)."""
@@ -77,7 +81,7 @@ class ExperimentError(ValueError):
     """An experiment that cannot be set up as asked."""
 
 
-def episode_peaks(setup, control=True, method='predictor', engine='core'):
+def episode_peaks(setup, control=True, method='predictor', engine='core', **options):
     """Run one episode and return its peaks in SI units.
 
     Parameters
@@ -89,16 +93,19 @@ def episode_peaks(setup, control=True, method='predictor', engine='core'):
         Gain synthesis of the core engine (the ROS controller node has its own).
     engine : {'core', 'ros'}
         The reference simulation, or the four ROS 2 nodes in one process.
+    **options
+        Keyword arguments of :func:`harness.run_episode` for the ROS engine
+        (e.g. ``log_level='warn'``, ``output_dir``); the core engine takes none.
 
     Returns
     -------
     dict
         As ``SimulationResult.peaks()``.
     """
-    return episode_run(setup, control, method, engine).peaks()
+    return episode_run(setup, control, method, engine, **options).peaks()
 
 
-def episode_run(setup, control=True, method='predictor', engine='core'):
+def episode_run(setup, control=True, method='predictor', engine='core', **options):
     """Run one episode.
 
     Parameters are those of :func:`episode_peaks`.
@@ -115,7 +122,9 @@ def episode_run(setup, control=True, method='predictor', engine='core'):
         # Keep DDS discovery on this host unless the user chose otherwise.
         os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
         from .harness import run_episode
-        return run_episode(setup, control=control)
+        return run_episode(setup, control=control, **options)
+    if options:
+        raise ExperimentError(f'the core engine takes no episode options, got {sorted(options)}')
     return _core_run(setup, control, method)
 
 
@@ -211,7 +220,7 @@ class TableRow:
     paper: dict
 
 
-def table1(setup, engine='core', method='predictor'):
+def table1(setup, engine='core', method='predictor', progress=None, **options):
     """Compute Table 1 of the paper.
 
     No control, DLQR (no delay), the compensated controllers for lambda =
@@ -226,25 +235,35 @@ def table1(setup, engine='core', method='predictor'):
     engine : {'core', 'ros'}
         Runs every case through the reference simulation or the ROS 2 nodes.
     method : {'predictor', 'dare'}
+    progress : callable, optional
+        Called with 1 after each of the TABLE1_STEPS steps (a case, the tuning of R).
+    **options
+        Episode options of the ROS engine (see :func:`episode_peaks`).
 
     Returns
     -------
     list of TableRow
         In the paper's column order.
     """
+    def done(row=None):
+        if progress is not None:
+            progress(1)
+        return row
+
     rows = []
     for case, design_delay, delay in TABLE1_CASES:
         control = design_delay is not None
         case_setup = setup.with_changes(design_delay=design_delay or 0.0, delay=delay)
-        rows.append(TableRow(case, design_delay, delay, setup.R if control else None,
-                             episode_peaks(case_setup, control, method, engine),
-                             PAPER_TABLE1[case]))
+        rows.append(done(TableRow(case, design_delay, delay, setup.R if control else None,
+                                  episode_peaks(case_setup, control, method, engine, **options),
+                                  PAPER_TABLE1[case])))
     target = next(row for row in rows if row.case == DLQR_STAR_TARGET).peaks['force_N']
     no_delay = setup.with_changes(design_delay=0.0, delay=0.0)
-    r_star = tune_r(no_delay, target, method)
-    rows.append(TableRow(DLQR_STAR, 0.0, 0.0, r_star,
-                         episode_peaks(no_delay.with_changes(R=r_star), True, method, engine),
-                         PAPER_TABLE1[DLQR_STAR]))
+    r_star = done(tune_r(no_delay, target, method))
+    star = no_delay.with_changes(R=r_star)
+    rows.append(done(TableRow(DLQR_STAR, 0.0, 0.0, r_star,
+                              episode_peaks(star, True, method, engine, **options),
+                              PAPER_TABLE1[DLQR_STAR])))
     return rows
 
 
@@ -337,7 +356,7 @@ def reference_peaks(setup, method='predictor'):
     return dict(zip(('no control', 'DLQR'), runs))
 
 
-def time_histories(setup, delay=0.2, tuned=True, method='predictor'):
+def time_histories(setup, delay=0.2, tuned=True, method='predictor', progress=None):
     """Run Figure 5's cases: no control, DLQR without delay, the compensated controller.
 
     As in the paper, the DLQR run's R is scaled by default so that its peak
@@ -351,22 +370,30 @@ def time_histories(setup, delay=0.2, tuned=True, method='predictor'):
     tuned : bool
         False keeps the set-up's R for DLQR.
     method : {'predictor', 'dare'}
+    progress : callable, optional
+        Called with 1 after each of the HISTORY_STEPS steps.
 
     Returns
     -------
     list of (str, str, core.simulation.SimulationResult)
         Name (``no_control``, ``dlqr``, ``compensated``), label and run.
     """
-    compensated = _core_run(setup.with_changes(design_delay=delay, delay=delay),
-                            method=method)
+    def done(value):
+        if progress is not None:
+            progress(1)
+        return value
+
+    compensated = done(_core_run(setup.with_changes(design_delay=delay, delay=delay),
+                                 method=method))
     no_delay = setup.with_changes(design_delay=0.0, delay=0.0)
     label = 'DLQR, no delay'
     if tuned:
         r_star = tune_r(no_delay, compensated.peaks()['force_N'], method)
         no_delay = no_delay.with_changes(R=r_star)
         label = f'DLQR*, no delay (R = {np.array2string(np.squeeze(r_star), precision=4)})'
-    return [('no_control', 'no control', _core_run(setup, control=False)),
-            ('dlqr', label, _core_run(no_delay, method=method)),
+    done(None)
+    return [('no_control', 'no control', done(_core_run(setup, control=False))),
+            ('dlqr', label, done(_core_run(no_delay, method=method))),
             ('compensated', f'compensated, lambda = {delay:g} s', compensated)]
 
 
@@ -388,7 +415,7 @@ def design_margin(setup, method='predictor'):
     return float(delay_margins(setup.building, setup.sample_period, designs)[0])
 
 
-def stability_map(setup, design_delays, actual_delays, method='predictor'):
+def stability_map(setup, design_delays, actual_delays, method='predictor', progress=None):
     """Spectral radius of the closed loop over design delay x actual delay, and the margins.
 
     Parameters
@@ -399,6 +426,8 @@ def stability_map(setup, design_delays, actual_delays, method='predictor'):
     actual_delays : sequence of float, length A
         Actual delays [s].
     method : {'predictor', 'dare'}
+    progress : callable, optional
+        Called with 1 after each design's row and each design's margin (2 D in all).
 
     Returns
     -------
@@ -410,7 +439,14 @@ def stability_map(setup, design_delays, actual_delays, method='predictor'):
     """
     building, period = setup.building, setup.sample_period
     designs = design_gains(building, period, setup.Q, setup.R, design_delays, method)
-    pairs = [(d, x) for d in designs for x in actual_delays]
-    radius = spectral_radii(building, period, [d for d, _ in pairs], [x for _, x in pairs])
-    return (radius.reshape(len(designs), len(actual_delays)),
-            delay_margins(building, period, designs))
+    radius, margin = [], []
+    for design in designs:
+        radius.append(spectral_radii(building, period, [design] * len(actual_delays),
+                                     actual_delays))
+        if progress is not None:
+            progress(1)
+    for design in designs:
+        margin.append(delay_margins(building, period, [design])[0])
+        if progress is not None:
+            progress(1)
+    return np.array(radius).reshape(len(designs), len(actual_delays)), np.array(margin)

@@ -17,6 +17,7 @@ import os
 import time
 
 from rclpy.context import Context
+from rclpy.logging import get_logging_severity_from_string, set_logger_level
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
@@ -43,6 +44,8 @@ HARNESS_STARTUP_DELAY = 0.05
 """Settle time [s] after the peers are matched (one process: matching is immediate)."""
 RECORDER_GRACE = 5.0
 """Shortest wait [s] for the recorder once the plant has ended the episode."""
+PROGRESS_EVERY = 0.25
+"""Wall time [s] between two progress reports of :meth:`Episode.run`."""
 
 _episodes = itertools.count()
 
@@ -119,6 +122,9 @@ class Episode:
         Real time: the plant ticks at 1/T of wall time (an 8 s episode takes 8 s).
     overrides : dict, optional
         Node name -> {parameter: value} on top of the set-up's.
+    log_level : str, optional
+        Lowest severity the nodes log ('debug', 'info', 'warn', 'error', 'fatal');
+        default rcutils' (info).
 
     Attributes
     ----------
@@ -136,11 +142,17 @@ class Episode:
     def __init__(self, setup: Setup, *, control: bool = True, method: str = 'predictor',
                  executor: str | None = None, namespace: str | None = None,
                  output_dir: str = '', use_sim_time: bool = True, mode: str = LOCKSTEP,
-                 overrides: dict | None = None):
+                 overrides: dict | None = None, log_level: str | None = None):
         self.setup = setup
         if namespace is None:
             namespace = f'/delay_lqr_{os.getpid()}_{next(_episodes)}'
         self.namespace = namespace
+        if log_level is not None:
+            # Before the nodes exist: their constructors log too.
+            severity = get_logging_severity_from_string(log_level)
+            prefix = '.'.join(part for part in namespace.split('/') if part)
+            for name in ('plant', 'controller', 'delay', 'recorder'):
+                set_logger_level('.'.join(filter(None, [prefix, name])), severity)
         self.context = Context()
         self.context.init(args=[])
         self._nodes = []
@@ -191,13 +203,16 @@ class Episode:
             self.executor.spin_once(timeout_sec=0.05)
         return True
 
-    def run(self, timeout: float = 60.0) -> EpisodeResult:
+    def run(self, timeout: float = 60.0, progress=None) -> EpisodeResult:
         """Spin until the recorder has the whole episode.
 
         Parameters
         ----------
         timeout : float
             Wall-clock limit [s].
+        progress : callable, optional
+            Called with the number of samples the plant has done, about every
+            PROGRESS_EVERY seconds of wall time.
 
         Returns
         -------
@@ -215,7 +230,15 @@ class Episode:
             If the episode is not over within ``timeout``.
         """
         start = time.perf_counter()
-        self.executor.spin_until_future_complete(self.plant.done, timeout_sec=timeout)
+        if progress is None:
+            self.executor.spin_until_future_complete(self.plant.done, timeout_sec=timeout)
+        while progress is not None and not self.plant.done.done() and self.context.ok():
+            left = timeout - (time.perf_counter() - start)
+            if left <= 0:
+                break
+            self.executor.spin_until_future_complete(
+                self.plant.done, timeout_sec=min(left, PROGRESS_EVERY))
+            progress(self.plant.sample)
         if self.plant.error is not None:
             raise PeerTimeoutError(self.plant.error)
         remaining = max(timeout - (time.perf_counter() - start), RECORDER_GRACE)
@@ -263,7 +286,8 @@ class Episode:
 def run_episode(setup: Setup | None = None, *, control: bool = True, method: str = 'predictor',
                 executor: str | None = None, timeout: float = 60.0, namespace: str | None = None,
                 output_dir: str = '', use_sim_time: bool = True, mode: str = LOCKSTEP,
-                overrides: dict | None = None, **changes) -> EpisodeResult:
+                overrides: dict | None = None, log_level: str | None = None, progress=None,
+                **changes) -> EpisodeResult:
     """Run one episode through the plant, controller, delay and recorder nodes.
 
     Parameters
@@ -289,6 +313,10 @@ def run_episode(setup: Setup | None = None, *, control: bool = True, method: str
         'realtime': on the wall clock at 1/T (the episode takes its duration).
     overrides : dict, optional
         Node name -> {parameter: value} on top of the set-up's.
+    log_level : str, optional
+        Lowest severity the nodes log (e.g. 'warn'); default rcutils' (info).
+    progress : callable, optional
+        See :meth:`Episode.run`.
     **changes
         Setup fields to replace, e.g. ``design_delay=0.2, delay=0.2, record='x.AT2'``.
 
@@ -306,5 +334,6 @@ def run_episode(setup: Setup | None = None, *, control: bool = True, method: str
         setup = setup.with_changes(**changes)
     with Episode(setup, control=control, method=method, executor=executor,
                  namespace=namespace, output_dir=output_dir,
-                 use_sim_time=use_sim_time, mode=mode, overrides=overrides) as episode:
-        return episode.run(timeout)
+                 use_sim_time=use_sim_time, mode=mode, overrides=overrides,
+                 log_level=log_level) as episode:
+        return episode.run(timeout, progress)

@@ -35,7 +35,7 @@ GOOD = {
     '--fractional': DELAYS, '--engine': ('core',), '--force-limit': ('0', '100', '1e9'),
     '--count': ('1', '2', '3'), '--design': ('fixed', 'matched'), '--dlqr': ('plain',),
     '--design-delays': ('0 0.004 2', '0.002 0.002 1'),
-    '--actual-delays': ('0 0.004 2', '0.002 0.002 1'), '--record': ('elcentro_1940_ns',),
+    '--actual-delays': ('0 0.004 2', '0.002 0.002 1'), '--record': ('elcentro_1940_ns_chopra',),
 }
 FLAGS = ('--json', '--no-control')
 

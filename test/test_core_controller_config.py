@@ -82,7 +82,7 @@ def test_setup_from_a_users_file(tmp_path, prefix):
     assert setup.building.masses == (2000.0, 1000.0)
     np.testing.assert_array_equal(setup.Q, np.eye(4))
     assert (setup.sample_period, setup.design_delay, setup.delay) == (0.005, 0.05, 0.05)
-    assert setup.record == 'elcentro_1940_ns'
+    assert setup.record == 'elcentro_1940_ns_caltech'
 
 
 @pytest.mark.parametrize('text, message', [

@@ -42,6 +42,56 @@ def test_table_rows_equal_direct_simulations(setup, ground, table, case, design_
     assert row.peaks == direct_peaks(setup, ground, design_delay, delay)
 
 
+# The paper's Table 1 ("Maximum response quantities (x: cm, x'': cm/s^2)", section 6), copied
+# from the paper, not from experiments.PAPER_TABLE1: story 1..3 peak interstory drift [cm],
+# story 1..3 peak absolute floor acceleration [cm/s^2], and the peak force U [N] in the
+# table's header (none for no control).  Columns (2)-(3), (4)-(5), (6)-(7), (8)-(9),
+# (10)-(11), (12)-(13), (14)-(15).
+PRINTED_TABLE1 = {
+    'no control': ([1.37, 1.04, 0.61], [323, 487, 599], None),
+    'DLQR': ([0.10, 0.37, 0.25], [150, 192, 246], 3920),
+    'lambda 0.16 s': ([0.49, 0.52, 0.30], [164, 231, 297], 4299),
+    'lambda 0.2 s': ([0.51, 0.46, 0.28], [362, 218, 278], 3804),
+    'lambda 0.159 s': ([0.49, 0.52, 0.31], [166, 232, 300], 4297),
+    'lambda 0.199 s': ([0.51, 0.46, 0.28], [366, 220, 279], 3817),
+    'DLQR*': ([0.10, 0.38, 0.26], [143, 200, 257], 3804),
+}
+# Story-1 accelerations at lambda = 0.2 / 0.199 s: printed 362 / 366 cm/s^2, above the
+# uncontrolled 323 that every controller here reduces; left out as a probable misprint (see
+# docs/reproducing.md).
+LEFT_OUT = {('lambda 0.2 s', 'accel', 1), ('lambda 0.199 s', 'accel', 1)}
+
+
+def table1_deviations(table):
+    """Return {(case, quantity, story): ours / printed - 1} over the printed cells."""
+    deviations = {}
+    for case, (drift, accel, force) in PRINTED_TABLE1.items():
+        peaks = table[case].peaks
+        for story in range(3):
+            deviations[case, 'drift', story + 1] = 100 * peaks['drift_m'][story] / drift[story]
+            deviations[case, 'accel', story + 1] = (100 * peaks['accel_m_s2'][story]
+                                                    / accel[story])
+        if force is not None:
+            deviations[case, 'force', 0] = peaks['force_N'] / force
+    return {cell: ratio - 1 for cell, ratio in deviations.items()}
+
+
+def test_table1_matches_the_papers_printed_values(table):
+    deviations = table1_deviations(table)
+    assert len(deviations) == 7 * 6 + 6
+    kept = {cell: abs(dev) for cell, dev in deviations.items() if cell not in LEFT_OUT}
+    assert len(kept) == 46
+    assert np.mean(list(kept.values())) <= 0.05
+    worst = max(kept, key=kept.get)
+    assert kept[worst] <= 0.10, (worst, kept[worst])
+
+
+def test_table1_story_1_accelerations_left_out_are_far_off(table):
+    # The two cells left out are not within the bounds: the exclusion is not hiding a match.
+    deviations = table1_deviations(table)
+    assert all(deviations[cell] < -0.5 for cell in LEFT_OUT)
+
+
 def test_dlqr_star_has_the_peak_force_of_the_02_s_run(setup, ground, table):
     star = table['DLQR*']
     target = table['lambda 0.2 s'].peaks['force_N']

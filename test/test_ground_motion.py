@@ -14,12 +14,14 @@ from delay_lqr_ros.core.ground_motion import (
 
 G = 9.80665
 DATA_DIR = pathlib.Path(__file__).resolve().parent.parent / 'delay_lqr_ros' / 'data'
-BUNDLED_CSV = DATA_DIR / 'elcentro_1940_ns.csv'
+CHOPRA = 'elcentro_1940_ns_chopra'
+CALTECH = 'elcentro_1940_ns_caltech'
+BUNDLED_CSV = DATA_DIR / f'{CHOPRA}.csv'
 
 
-def bundled_rows():
-    """Return (times [s], accelerations [g]) of the bundled csv, read with the csv module."""
-    with open(BUNDLED_CSV, newline='') as stream:
+def bundled_rows(path=BUNDLED_CSV):
+    """Return (times [s], accelerations [g]) of a bundled csv, read with the csv module."""
+    with open(path, newline='') as stream:
         rows = list(csv.reader(stream))
     assert rows[0] == ['time', 'acc (g)']
     return (np.array([float(r[0]) for r in rows[1:]]),
@@ -65,14 +67,14 @@ def test_standard_gravity():
 
 def test_bundled_records_are_the_data_csv_files():
     assert bundled_records() == sorted(p.stem for p in DATA_DIR.glob('*.csv'))
-    assert bundled_records() == ['elcentro_1940_ns']
+    assert bundled_records() == [CALTECH, CHOPRA]
 
 
 def test_bundled_record_matches_its_csv_text():
     times, acc_g = bundled_rows()
-    motion = load_record('elcentro_1940_ns')
-    assert motion.name == 'elcentro_1940_ns'
-    assert 'elcentro_1940_ns.csv' in motion.source
+    motion = load_record(CHOPRA)
+    assert motion.name == CHOPRA
+    assert f'{CHOPRA}.csv' in motion.source
     assert motion.acceleration.shape == (1560,) == acc_g.shape
     assert motion.dt == 0.02
     assert motion.duration == pytest.approx(times[-1], rel=1e-12)
@@ -86,18 +88,37 @@ def test_bundled_record_matches_its_csv_text():
     assert acc_g[np.argmax(np.abs(acc_g))] < 0
 
 
+def test_caltech_record_matches_its_provenance():
+    # data/README.md and design.md section 6: 5375 rows at 0.01 s to 53.74 s, peak 0.3487 g
+    # at 2.12 s.
+    times, acc_g = bundled_rows(DATA_DIR / f'{CALTECH}.csv')
+    motion = load_record(CALTECH)
+    assert (motion.name, motion.dt, motion.acceleration.size) == (CALTECH, 0.01, 5375)
+    assert times[-1] == pytest.approx(53.74)
+    np.testing.assert_allclose(motion.acceleration, acc_g * G, rtol=1e-15, atol=0.0)
+    assert motion.pga_g == pytest.approx(0.3487, abs=5e-5)
+    assert times[np.argmax(np.abs(acc_g))] == pytest.approx(2.12)
+
+
+def test_the_old_name_of_the_chopra_record_still_loads_it():
+    old = load_record('elcentro_1940_ns')
+    assert old.name == CHOPRA
+    np.testing.assert_array_equal(old.acceleration, load_record(CHOPRA).acceleration)
+    assert 'elcentro_1940_ns' not in bundled_records()
+
+
 def test_bundled_record_units_may_be_given_if_they_agree():
-    assert load_record('elcentro_1940_ns', units='g').pga_g == pytest.approx(0.31882)
+    assert load_record(CHOPRA, units='g').pga_g == pytest.approx(0.31882)
     with pytest.raises(GroundMotionError, match=r"header says acceleration in 'g' but units="
                        r"'m/s2' was given"):
-        load_record('elcentro_1940_ns', units='m/s2')
+        load_record(CHOPRA, units='m/s2')
 
 
 # --- scaling, truncation, sampling ----------------------------------------------------------
 
 def test_episode_scales_first_8_s_to_exactly_0_12_g():
     times, acc_g = bundled_rows()
-    ground = episode_ground('elcentro_1940_ns', 0.12, 8.0, 0.002)
+    ground = episode_ground(CHOPRA, 0.12, 8.0, 0.002)
     assert ground.shape == (4001,)
     assert np.max(np.abs(ground)) == 0.12 * G
     within = acc_g[times <= 8.0 + 1e-9]
@@ -107,7 +128,7 @@ def test_episode_scales_first_8_s_to_exactly_0_12_g():
 
 
 def test_scaled_to_pga_scales_the_whole_record():
-    motion = load_record('elcentro_1940_ns')
+    motion = load_record(CHOPRA)
     scaled = motion.scaled_to_pga(0.5)
     assert np.max(np.abs(scaled.acceleration)) == 0.5 * G
     assert scaled.pga_g == pytest.approx(0.5, rel=1e-15)
@@ -132,7 +153,7 @@ def test_scaled_peak_is_exactly_the_target(acc, pga):
 @pytest.mark.parametrize('pga', [0.0, -0.1, float('nan'), float('inf'), 'big'])
 def test_scaled_to_pga_rejects_bad_targets(pga):
     with pytest.raises(GroundMotionError, match=r'pga_g \[g\]: expected a finite number'):
-        load_record('elcentro_1940_ns').scaled_to_pga(pga)
+        load_record(CHOPRA).scaled_to_pga(pga)
 
 
 def test_scaled_to_pga_rejects_a_zero_record():
@@ -142,7 +163,7 @@ def test_scaled_to_pga_rejects_a_zero_record():
 
 
 def test_sampling_hits_record_samples_and_interpolates_between():
-    motion = load_record('elcentro_1940_ns')
+    motion = load_record(CHOPRA)
     acc = motion.acceleration
     n_periods = 15590  # 31.18 s / 0.002 s
     values = motion.sampled(0.002, n_periods)
@@ -192,7 +213,7 @@ def test_sampled_rejects_bad_arguments(T, n, message):
 def test_truncated_keeps_samples_up_to_duration(duration, kept):
     assert 0.58 / 0.02 < 29  # float round-off must not drop the sample at 0.58 s
     times, _ = bundled_rows()
-    motion = load_record('elcentro_1940_ns')
+    motion = load_record(CHOPRA)
     short = motion.truncated(duration)
     assert short.acceleration.size == kept
     assert np.array_equal(short.acceleration, motion.acceleration[:kept])
@@ -202,12 +223,12 @@ def test_truncated_keeps_samples_up_to_duration(duration, kept):
 def test_truncated_rejects_negative_duration():
     with pytest.raises(GroundMotionError, match=r'truncated duration \[s\]: expected a finite '
                        r'number >= 0, got -1.0'):
-        load_record('elcentro_1940_ns').truncated(-1.0)
+        load_record(CHOPRA).truncated(-1.0)
 
 
 def test_episode_accepts_float_awkward_duration():
     assert 0.086 / 0.002 < 43  # the float issue this guards against
-    ground = episode_ground('elcentro_1940_ns', 0.12, 0.086, 0.002)
+    ground = episode_ground(CHOPRA, 0.12, 0.086, 0.002)
     assert ground.shape == (44,)
 
 
@@ -236,7 +257,7 @@ def test_episode_longer_than_the_record_is_zero_after_it():
     (dict(record='no_such_quake'), r"unknown ground motion 'no_such_quake'"),
 ])
 def test_episode_rejects_bad_requests(kwargs, message):
-    args = dict(record='elcentro_1940_ns', pga_g=0.12, duration=8.0, sample_period=0.002)
+    args = dict(record=CHOPRA, pga_g=0.12, duration=8.0, sample_period=0.002)
     args.update(kwargs)
     with pytest.raises(GroundMotionError, match=message):
         episode_ground(**args)
@@ -353,7 +374,7 @@ def test_csv_errors_name_file_and_line(tmp_path, text, message):
 def test_csv_without_units_anywhere(tmp_path):
     path = write(tmp_path, 'rec.csv', 'time,acc\n0,1\n0.1,2\n')
     with pytest.raises(GroundMotionError, match=r'rec.csv line 1: expected the acceleration '
-                       r'units: pass units= or name them in a header'):
+                       r"units: name them in a first line like 'time,acc \(g\)'"):
         read_csv(path, units=None)
     path = write(tmp_path, 'bare.csv', '0,1\n0.1,2\n')
     with pytest.raises(GroundMotionError, match=r'bare.csv line 1: expected the acceleration '
@@ -468,7 +489,8 @@ def test_at2_missing_file(tmp_path):
 
 def test_load_record_unknown_name_lists_the_bundled_ones():
     with pytest.raises(GroundMotionError, match=r"unknown ground motion 'kobe': expected a "
-                       r'bundled record \(elcentro_1940_ns\) or a path ending in .AT2 or .csv'):
+                       rf'bundled record \({CALTECH}, {CHOPRA}\) or a path ending in '
+                       r'.AT2 or .csv'):
         load_record('kobe')
 
 

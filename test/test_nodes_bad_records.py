@@ -108,7 +108,7 @@ def test_plant_record_parameter(plant, tmp_path_factory, record):
         assert not result.successful, f'{fault}: accepted'
         assert path.stem in result.reason, result.reason
         assert plant._params.config is config
-        assert plant.get_parameter('record').value == 'elcentro_1940_ns'
+        assert plant.get_parameter('record').value == 'elcentro_1940_ns_caltech'
         return
     assert result.successful, result.reason
     ground = plant._params.config.ground
@@ -118,7 +118,7 @@ def test_plant_record_parameter(plant, tmp_path_factory, record):
     np.testing.assert_allclose(ground[:len(values) * step:step], expected, rtol=1e-12,
                                atol=1e-15)
     assert not np.any(ground[(len(values) - 1) * step + 1:])
-    [restored] = plant.set_parameters([Parameter('record', value='elcentro_1940_ns')])
+    [restored] = plant.set_parameters([Parameter('record', value='elcentro_1940_ns_caltech')])
     assert restored.successful, restored.reason
 
 

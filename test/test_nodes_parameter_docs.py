@@ -25,5 +25,5 @@ def test_the_reference_lists_every_parameter_of_every_node():
         for spec in specs:
             assert f'| `{spec.name}` |' in text, (node, spec.name)
     # A default from the set-up is shown with the value paper.yaml gives it.
-    assert "| `record` | string | `'elcentro_1940_ns'` (*set-up*) |" in text
+    assert "| `record` | string | `'elcentro_1940_ns_caltech'` (*set-up*) |" in text
     assert '| `pga_g` | double | `0.12` (*set-up*) | (0, 100] | until the episode starts |' in text

@@ -100,7 +100,7 @@ def test_defaults_are_the_bundled_paper_yaml(setup):
         'recorder': params.defaults(RECORDER_SPECS, setup)}
     for node, defaults in sections.items():
         expected = {**document['/**']['ros__parameters'],
-                    **document[f'/**/{node}']['ros__parameters']}
+                    **document.get(f'/**/{node}', {}).get('ros__parameters', {})}
         # use_sim_time is rclpy's own parameter, not one the nodes declare.
         expected.pop('use_sim_time')
         for name, value in expected.items():

@@ -252,7 +252,7 @@ def params_file(tmp_path):
         duration=2.0, wait_for_recorder=True, **PATIENT['plant'])
     document['/**/controller']['ros__parameters']['design_delay'] = DELAY
     document['/**/delay']['ros__parameters']['delay'] = DELAY
-    document['/**/recorder']['ros__parameters']['output_dir'] = str(tmp_path / 'out')
+    document['/**/recorder'] = {'ros__parameters': {'output_dir': str(tmp_path / 'out')}}
     path = tmp_path / 'params.yaml'
     path.write_text(yaml.safe_dump(document))
     return path

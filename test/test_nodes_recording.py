@@ -1,6 +1,7 @@
 """Recording: histories from samples as they arrive, the applied force at kT+, the files."""
 
 import csv
+from dataclasses import replace
 import json
 
 import numpy as np
@@ -75,7 +76,15 @@ def test_files(tmp_path):
     summary = json.loads(paths[0].read_text())
     assert summary == {**result.peaks(), 'samples': 3, 'reason': 'completed',
                        'diverged_at': None, 'saturated_samples': 2, 'spectral_radius': None,
-                       'dropped': {}, 'error': None}
+                       'dropped': {}, 'error': None,
+                       'commanded_force_N': float(np.max(np.abs(result.command))),
+                       'applied_force_N': float(np.max(np.abs(result.applied))),
+                       'force_limit_N': 0.0}
+    # Under a force limit the applied peak is the clipped one; the commanded stays.
+    peak = float(np.max(np.abs(result.applied)))
+    limited = replace(result, force_limit=peak / 2).summary()
+    assert limited['applied_force_N'] == peak / 2 and limited['force_limit_N'] == peak / 2
+    assert limited['commanded_force_N'] == summary['commanded_force_N'] == summary['force_N']
     with paths[1].open() as stream:
         rows = list(csv.reader(stream))
     assert rows[0] == ['time_s', 'drift_1_m', 'drift_2_m', 'drift_velocity_1_m_s',

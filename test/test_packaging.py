@@ -61,7 +61,9 @@ def bundled_resources():
     found = {path.relative_to(package_dir).as_posix()
              for pattern in ('data/*.csv', 'data/*.md', 'config/*.yaml')
              for path in package_dir.glob(pattern)}
-    return sorted(found | {'data/elcentro_1940_ns.csv', 'data/README.md', 'config/paper.yaml'})
+    return sorted(found | {'data/elcentro_1940_ns_caltech.csv',
+                           'data/elcentro_1940_ns_chopra.csv', 'data/README.md',
+                           'config/paper.yaml'})
 
 
 def setup_keywords():

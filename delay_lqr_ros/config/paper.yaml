@@ -1,5 +1,6 @@
 # The paper's set-up ("Optimal control method with time delay in control", sect. 6):
-# three identical stories, one actuator in story 1, T = 0.002 s, El Centro 1940 NS at 0.12 g, 8 s.
+# three identical stories, one actuator in story 1, T = 0.002 s, the Caltech El Centro 1940 NS
+# record at 0.12 g, 8 s.  (The recorder's output_dir is not set here: give it with -p.)
 # A ROS 2 parameters file: ros2 run delay_lqr_ros <node> --ros-args --params-file paper.yaml
 # '/**/plant' is the node named plant in any namespace (e.g. -r __ns:=/rig1 too).
 /**:
@@ -12,7 +13,7 @@
     actuator_stories: [1]           # 1-based story of each actuator
 /**/plant:
   ros__parameters:
-    record: elcentro_1940_ns        # bundled name, or a .AT2 / .csv file path
+    record: elcentro_1940_ns_caltech  # bundled name, or a .AT2 / .csv file path
     pga_g: 0.12                     # peak ground acceleration over the episode, in g
     duration: 8.0                   # s
     force_limit: 0.0                # N, 0 = no limit
@@ -24,6 +25,3 @@
 /**/delay:
   ros__parameters:
     delay: 0.0                      # s, actual actuator delay
-/**/recorder:
-  ros__parameters:
-    output_dir: ''                  # '' = keep results in memory only

@@ -19,7 +19,8 @@ import numpy as np
 
 from .blas import blas_single_threaded
 from .discretization import NS_PER_S, SampleIntegrator
-from .lqr import Design, design_gain
+from . import lqr
+from .lqr import Design
 from .model import ShearBuilding
 from .force_schedule import acting_durations, delay_ns, delay_window
 from .simulation import is_diverged, peaks, saturate
@@ -52,10 +53,10 @@ def design_gains(building: ShearBuilding, sample_period: float, Q, R, design_del
     Returns
     -------
     list of lqr.Design, length C
-        As :func:`lqr.design_gain` for each delay.
+        As :func:`lqr.design_gains` (one DARE per fractional part of the delays).
     """
     with blas_single_threaded():
-        return [design_gain(building, sample_period, Q, R, d, method) for d in design_delays]
+        return lqr.design_gains(building, sample_period, Q, R, design_delays, method)
 
 
 def spectral_radii(building: ShearBuilding, sample_period: float, designs,

@@ -17,7 +17,7 @@ import pathlib
 import numpy as np
 import yaml
 
-from .ground_motion import episode_samples
+from .ground_motion import episode_samples, PAPER_RECORD
 from .lqr import weight_matrix
 from .model import ShearBuilding
 from .setup_check import check_setup
@@ -63,7 +63,7 @@ class Setup:
     sample_period: float = 0.002
     Q: np.ndarray = field(default=None, repr=False)
     R: np.ndarray = field(default=None, repr=False)
-    record: str = 'elcentro_1940_ns'
+    record: str = PAPER_RECORD
     pga_g: float = 0.12
     duration: float = 8.0
     design_delay: float = 0.0

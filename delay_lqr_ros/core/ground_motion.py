@@ -21,6 +21,7 @@ line number, and what was expected versus what was found.
 """
 
 from dataclasses import dataclass, field
+import functools
 from importlib import resources
 import math
 import operator
@@ -48,6 +49,10 @@ _AT2_UNITS = re.compile(r'UNITS\s+OF\s+(.+?)\s*$', re.IGNORECASE)
 _AT2_NPTS_DT_HELP = "'NPTS=<int>, DT=<float> SEC' (or '<int> <float> NPTS, DT')"
 # Relative tolerance for "this time falls on a sample" (0.086 / 0.002 = 42.99999999999999).
 _GRID_RTOL = 1e-9
+RECORD_ALIASES = {'elcentro_1940_ns': 'elcentro_1940_ns_chopra'}
+"""Older names of bundled records: the Chopra digitization was bundled as ``elcentro_1940_ns``."""
+PAPER_RECORD = 'elcentro_1940_ns_caltech'
+"""The bundled record of the paper's set-up (the Caltech-processed El Centro NS)."""
 MAX_EPISODE_SAMPLES = 1_000_000
 """Most samples N of one episode (2000 s at T = 2 ms): a longer one is refused, not attempted."""
 
@@ -71,7 +76,7 @@ class GroundMotion:
     acceleration : array_like, shape (n,)
         Ground acceleration [m/s^2], n >= 1 finite values.
     name : str
-        Short name, e.g. ``'elcentro_1940_ns'`` or the file stem.
+        Short name, e.g. ``'elcentro_1940_ns_caltech'`` or the file stem.
     source : str
         Where the record came from (file path, bundled resource, header text).
     """
@@ -192,7 +197,8 @@ def bundled_records() -> list[str]:
     Returns
     -------
     list of str
-        Sorted record names, e.g. ``['elcentro_1940_ns']``.
+        Sorted record names, e.g. ``['elcentro_1940_ns_caltech', 'elcentro_1940_ns_chopra']``
+        (the aliases of :data:`RECORD_ALIASES` are not listed).
     """
     names = [p.name[:-len('.csv')] for p in _data_dir().iterdir()
              if p.name.endswith('.csv') and p.is_file()]
@@ -290,8 +296,8 @@ def load_record(name_or_path: str | os.PathLike, units: str | None = None) -> Gr
     Parameters
     ----------
     name_or_path : str or os.PathLike
-        A name from :func:`bundled_records`, or a path ending in ``.AT2``/``.at2`` or
-        ``.csv`` (case-insensitive).
+        A name from :func:`bundled_records` (or an alias of :data:`RECORD_ALIASES`), or a
+        path ending in ``.AT2``/``.at2`` or ``.csv`` (case-insensitive).
     units : str or None
         CSV acceleration units (see :func:`read_csv`); None takes them from the header.
         AT2 files name their own units, so units must be None for them.
@@ -310,13 +316,11 @@ def load_record(name_or_path: str | os.PathLike, units: str | None = None) -> Gr
     if not isinstance(name_or_path, (str, os.PathLike)):
         raise GroundMotionError(
             f'load_record: expected a record name or file path, got {name_or_path!r}')
+    if isinstance(name_or_path, str):
+        name_or_path = RECORD_ALIASES.get(name_or_path, name_or_path)
     if isinstance(name_or_path, str) and name_or_path in bundled_records():
-        name = name_or_path
-        resource = _data_dir() / f'{name}.csv'
-        text = resource.read_text(encoding='utf-8-sig')
-        label = f'{_DATA_PACKAGE}/{_DATA_DIR}/{name}.csv'
         factor = None if units is None else _unit_factor(units, 'load_record units')
-        return _parse_csv(text, label, factor, units, name, f'bundled: {label}')
+        return _bundled(name_or_path, factor, units)
     suffix = pathlib.PurePath(os.fspath(name_or_path)).suffix.lower()
     if suffix == '.at2':
         if units is not None:
@@ -329,6 +333,14 @@ def load_record(name_or_path: str | os.PathLike, units: str | None = None) -> Gr
     raise GroundMotionError(
         f'unknown ground motion {os.fspath(name_or_path)!r}: expected a bundled record '
         f"({', '.join(bundled_records())}) or a path ending in .AT2 or .csv")
+
+
+@functools.lru_cache(maxsize=8)
+def _bundled(name, factor, units):
+    """Read a bundled record once (a GroundMotion is immutable)."""
+    label = f'{_DATA_PACKAGE}/{_DATA_DIR}/{name}.csv'
+    text = (_data_dir() / f'{name}.csv').read_text(encoding='utf-8-sig')
+    return _parse_csv(text, label, factor, units, name, f'bundled: {label}')
 
 
 def episode_samples(duration: float, sample_period: float) -> int:
@@ -486,8 +498,9 @@ def _parse_csv(text, label, factor, units, name, source):
         rows = rows[1:]
     if factor is None:
         raise _line_error(
-            label, first_lineno, 'expected the acceleration units: pass units= or name them '
-            "in a header like 'time,acc (g)'")
+            label, first_lineno, 'expected the acceleration units: name them in a first line '
+            "like 'time,acc (g)' (units g, m/s2 or cm/s2; the plant node also takes them as "
+            'its record_units parameter, Python as units=)')
     times, values = [], []
     for lineno, line in rows:
         fields = _csv_fields(line, label, lineno)

@@ -162,24 +162,34 @@ def augmented_system(f: np.ndarray, ga: np.ndarray, gb: np.ndarray,
     return f_bar, g_bar
 
 
-def _predictor_gain(f, ga, gb, l, Q, R):
-    """Closed-form delayed LQR gain through the (N + r)-state predictor."""
+def _predictor_gain(f, ga, gb, l, Q, R, solved=None):
+    """Return the delayed LQR gain through the (N + r)-state predictor, and K_y of the predictor.
+
+    ``solved`` (a dict) keeps K_y and its products for further calls with the same F, Ga,
+    Gb, Q, R.
+    """
     n, m = ga.shape
-    # y(k) = [Z(k); U(k-l)] driven by v(k) = U(k-l+1): an (l-1)-step input delay.
-    f_y = np.block([[f, ga], [np.zeros((m, n + m))]])
-    g_y = np.vstack([gb, np.eye(m)])
-    q_y = np.zeros((n + m, n + m))
-    q_y[:n, :n] = Q
-    k_y, _ = dlqr(f_y, g_y, q_y, R)
-    gain = np.zeros((m, n + l * m))
+    solved = {} if solved is None else solved
+    if 'k_y' not in solved:
+        # y(k) = [Z(k); U(k-l)] driven by v(k) = U(k-l+1): an (l-1)-step input delay.
+        f_y = np.block([[f, ga], [np.zeros((m, n + m))]])
+        g_y = np.vstack([gb, np.eye(m)])
+        q_y = np.zeros((n + m, n + m))
+        q_y[:n, :n] = Q
+        k_y = dlqr(f_y, g_y, q_y, R)[0]
+        solved.update(k_y=k_y, f_y=f_y, g_y=g_y, powers=[k_y], history=[])
+    powers, history = solved['powers'], solved['history']
     # U(k) = -K_y y_hat(k+l-1); the prediction weighs U(k-1-i) by K_y F_y^i G_y.
-    weighted = k_y
-    for i in range(l - 1):
-        col = n + (l - 1 - i) * m
-        gain[:, col:col + m] = weighted @ g_y
-        weighted = weighted @ f_y
-    gain[:, :n + m] = weighted
-    return gain
+    while len(powers) < l:
+        history.append(powers[-1] @ solved['g_y'])
+        powers.append(powers[-1] @ solved['f_y'])
+    gain = np.zeros((m, n + l * m))
+    gain[:, :n + m] = powers[l - 1]
+    if l > 1:
+        # Columns U(k-l+1) .. U(k-1): i = l-2 .. 0.
+        blocks = np.array(history[:l - 1][::-1])
+        gain[:, n + m:] = blocks.transpose(1, 0, 2).reshape(m, (l - 1) * m)
+    return gain, solved['k_y']
 
 
 def delayed_lqr_gain(f: np.ndarray, ga: np.ndarray, gb: np.ndarray, l: int, Q: np.ndarray,
@@ -206,6 +216,16 @@ def delayed_lqr_gain(f: np.ndarray, ga: np.ndarray, gb: np.ndarray, l: int, Q: n
     ndarray, shape (r, N + l r)
         L = [L1, L2, ..., L_{l+1}]; U(k) = -L Z_bar(k).
     """
+    return _delayed_lqr(f, ga, gb, l, Q, R, method)[0]
+
+
+def _delayed_lqr(f, ga, gb, l, Q, R, method, solved=None):
+    """Return L (as delayed_lqr_gain) and K_y of the predictor form (None unless computed).
+
+    K_y, shape (r, N + r), is the LQR gain of y(k) = [Z(k); U(k-l)]: U(k) = -K_y y_hat(k+l-1)
+    with y_hat the prediction l - 1 steps ahead.  ``solved`` (a dict) shares the predictor's
+    DARE between calls with the same F, Ga, Gb, Q, R (any l).
+    """
     if method not in METHODS:
         raise WeightError(f'method: expected one of {METHODS}, got {method!r}')
     f = np.asarray(f, dtype=float)
@@ -218,20 +238,23 @@ def delayed_lqr_gain(f: np.ndarray, ga: np.ndarray, gb: np.ndarray, l: int, Q: n
     ga = np.asarray(ga, dtype=float) @ scale
     gb = np.asarray(gb, dtype=float) @ scale
     eye = np.eye(scale.shape[0])
+    predictor = None
     if l == 0:
         gain = dlqr(f, ga, Q, eye)[0]
     elif method == 'predictor':
-        gain = _predictor_gain(f, ga, gb, l, Q, eye)
+        gain, predictor = _predictor_gain(f, ga, gb, l, Q, eye, solved)
+        # Back to U: y = [Z; U(k-l)] and U = scale v.
+        predictor = scale @ predictor
+        predictor[:, n:] = predictor[:, n:] @ unscale
     else:
         f_bar, g_bar = augmented_system(f, ga, gb, l)
         q_bar = np.zeros_like(f_bar)
         q_bar[:n, :n] = Q
         gain = dlqr(f_bar, g_bar, q_bar, eye)[0]
     gain = scale @ gain
-    for i in range(l):
-        block = slice(n + i * eye.shape[0], n + (i + 1) * eye.shape[0])
-        gain[:, block] = gain[:, block] @ unscale
-    return gain
+    m = eye.shape[0]
+    gain[:, n:] = (gain[:, n:].reshape(m, l, m) @ unscale).reshape(m, l * m)
+    return gain, predictor
 
 
 @dataclass(frozen=True)
@@ -248,12 +271,17 @@ class Design:
         Fractional remainder [s]: delay = l T - mbar.
     gain : ndarray, shape (r, 2n + l r)
         L over [Z; U(k-l); ...; U(k-1)].
+    predictor : ndarray or None, shape (r, 2n + r)
+        K_y of the predictor form (U(k) = -K_y y_hat(k+l-1), y = [Z; U(k-l)]), kept by the
+        'predictor' method for l >= 1 (else None): under its own delay the closed loop's
+        spectrum is that of F_y - G_y K_y and l r zeros (:func:`stability.spectral_radius`).
     """
 
     delay: float
     l: int
     mbar: float
     gain: np.ndarray
+    predictor: np.ndarray = None
 
     def partitions(self, n_state: int) -> list[np.ndarray]:
         """Return [L1, L2, ..., L_{l+1}] (L1 multiplies Z, L_{i+1} multiplies U(k-l+i-1))."""
@@ -284,8 +312,41 @@ def design_gain(building: ShearBuilding, sample_period: float, Q, R, design_dela
     -------
     Design
     """
-    l, mbar = decompose_delay(design_delay, sample_period)
+    return design_gains(building, sample_period, Q, R, [design_delay], method)[0]
+
+
+def design_gains(building: ShearBuilding, sample_period: float, Q, R, design_delays,
+                 method: str = 'predictor') -> list[Design]:
+    """Design the delay-compensated LQR for each of many design delays.
+
+    Delays with the same fractional part mbar share one discretization and, with
+    the predictor method, one DARE: the gains are those of :func:`design_gain`.
+
+    Parameters
+    ----------
+    building : ShearBuilding
+    sample_period : float
+        T [s].
+    Q : array_like, shape (2n, 2n)
+    R : array_like, shape (r, r)
+    design_delays : sequence of float, length C
+        Delays [s] the controllers compensate.
+    method : {'predictor', 'dare'}
+
+    Returns
+    -------
+    list of Design, length C
+    """
     a, b, _ = building.state_space()
-    f, ga, gb = discretize(a, b, sample_period, mbar)
-    gain = delayed_lqr_gain(f, ga, gb, l, np.asarray(Q, float), np.asarray(R, float), method)
-    return Design(delay=float(design_delay), l=l, mbar=mbar, gain=gain)
+    Q, R = np.asarray(Q, float), np.asarray(R, float)
+    shared = {}
+    designs = []
+    for design_delay in design_delays:
+        l, mbar = decompose_delay(design_delay, sample_period)
+        if mbar not in shared:
+            shared[mbar] = (discretize(a, b, sample_period, mbar), {})
+        (f, ga, gb), solved = shared[mbar]
+        gain, predictor = _delayed_lqr(f, ga, gb, l, Q, R, method, solved)
+        designs.append(Design(delay=float(design_delay), l=l, mbar=mbar, gain=gain,
+                              predictor=predictor))
+    return designs

@@ -211,7 +211,8 @@ class PlantNode(Node):
         self._finished = True
         stepper = self._stepper
         summary = {'samples': stepper.k, 'reason': reason,
-                   'saturated_samples': stepper.saturated, 'dropped': self.dropped,
+                   'saturated_samples': stepper.saturated,
+                   'force_limit': self._config.force_limit, 'dropped': self.dropped,
                    'error': self.error, **stepper.finish()}
         if self._peer_timer is not None:
             self._stop_timer(self._peer_timer)

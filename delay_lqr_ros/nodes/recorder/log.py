@@ -17,7 +17,7 @@ import numpy as np
 
 from ..timing import spread
 from ...core.discretization import NS_PER_S
-from ...core.simulation import SimulationResult
+from ...core.simulation import saturate, SimulationResult
 
 CHANNELS = ('state', 'accel', 'ground', 'command', 'applied')
 SAMPLED = CHANNELS[:-1]
@@ -63,6 +63,9 @@ class EpisodeResult(SimulationResult):
     applied_delay : ndarray, shape (N,), or None
         Real time: when U(k) reached the plant after its stamp kT [s], the
         measured command-to-application delay (NaN: not before the episode ended).
+    force_limit : float
+        The plant's force limit [N] at the end of the episode (0: none), which
+        the summary's ``applied_force_N`` takes into account.
     """
 
     reason: str = 'completed'
@@ -72,6 +75,7 @@ class EpisodeResult(SimulationResult):
     error: str = None
     realtime: dict = None
     applied_delay: np.ndarray = None
+    force_limit: float = 0.0
 
     @property
     def samples(self):
@@ -80,7 +84,12 @@ class EpisodeResult(SimulationResult):
 
     def summary(self):
         """Return the peaks and how the episode ended, as a JSON-ready dict."""
-        summary = {**self.peaks(), 'samples': self.samples, 'reason': self.reason,
+        applied = saturate(self.applied, self.force_limit)
+        # force_N (the commanded force, as the core's peaks) stays for older readers.
+        summary = {**self.peaks(), 'commanded_force_N': self.peaks()['force_N'],
+                   'applied_force_N': float(np.max(np.abs(applied))) if applied.size else 0.0,
+                   'force_limit_N': self.force_limit,
+                   'samples': self.samples, 'reason': self.reason,
                    'diverged_at': self.diverged_at,
                    'saturated_samples': self.saturated_samples,
                    'spectral_radius': None if np.isnan(self.spectral_radius)

@@ -30,6 +30,7 @@ answering the last sample.
 
 from dataclasses import replace
 import json
+import os
 import pathlib
 
 from rclpy.clock import Clock, ClockType
@@ -70,6 +71,12 @@ class RecorderNode(Node):
         # A bag only when there is somewhere to write it: it costs a clock reading and a write
         # per message.
         self._bag = self._open_bag(self._params.config.output_dir)
+        output_dir = self._params.config.output_dir
+        self.get_logger().info(
+            f'at the end of the episode: summary.json, histories.csv and the bag go to '
+            f'{os.path.abspath(output_dir)}' if output_dir else
+            "output_dir is '': the episode is kept in memory (the peaks topic), no files "
+            'are written')
         building = self._params.config.common.building
         n, r = building.n, building.n_actuators
         self._end = None
@@ -185,7 +192,8 @@ class RecorderNode(Node):
         plant = json.loads(msg.data)
         dropped = plant.get('dropped')
         self._plant_end = {'dropped': dropped if isinstance(dropped, dict) else {},
-                           'error': plant.get('error')}
+                           'error': plant.get('error'),
+                           'force_limit': float(plant.get('force_limit', 0.0))}
         if self._config.mode == REALTIME:
             end['realtime'] = plant.get('realtime')
             self._grace = self.create_timer(
@@ -225,8 +233,9 @@ class RecorderNode(Node):
         log = self.get_logger().error if failed else self.get_logger().info
         log(f'episode {result.reason}: {result.samples} samples, peak drift '
             f"{max(summary['drift_m'], default=0.0):.4g} m, peak accel "
-            f"{max(summary['accel_m_s2'], default=0.0):.4g} m/s^2, peak force "
-            f"{summary['force_N']:.4g} N" + ('' if result.stable else ', UNSTABLE (diverged)')
+            f"{max(summary['accel_m_s2'], default=0.0):.4g} m/s^2, peak force commanded "
+            f"{summary['commanded_force_N']:.4g} N, applied {summary['applied_force_N']:.4g} N"
+            + ('' if result.stable else ', UNSTABLE (diverged)')
             + (f', {result.saturated_samples} saturated' if result.saturated_samples else '')
             + (f', dropped {result.dropped}' if result.dropped else ''))
         if self._config.output_dir:
@@ -254,7 +263,8 @@ class RecorderNode(Node):
         """Return the drops of the plant and the recorder and the plant's error."""
         dropped = {'plant': self._plant_end.get('dropped'), 'recorder': self._guard.dropped}
         return {'dropped': {node: counts for node, counts in dropped.items() if counts},
-                'error': self._plant_end.get('error')}
+                'error': self._plant_end.get('error'),
+                'force_limit': self._plant_end.get('force_limit', 0.0)}
 
     def _publish(self, summary, complete):
         self._peaks_pub.publish(String(data=json.dumps(
