@@ -230,7 +230,11 @@ class StabilityTest:
 
     def _at(self, theta):
         """Return what P needs at angles off the grid (as :meth:`_grid`)."""
-        powers = np.exp(-1j * np.outer(theta, np.arange(self._history.shape[0])))
+        # z^-j, j = 0..l, by products (an exponential per entry costs several times more).
+        powers = np.empty((theta.size, self._history.shape[0]), dtype=complex)
+        powers[:, 0] = 1.0
+        powers[:, 1:] = np.exp(-1j * theta)[:, None]
+        np.cumprod(powers, axis=1, out=powers)
         r = self._history.shape[1]
         history = (powers @ self._history.reshape(-1, r * r)).reshape(-1, r, r)
         return (history, *self._plant(theta))
