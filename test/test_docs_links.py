@@ -7,8 +7,6 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 PAGES = [ROOT / 'README.md'] + sorted((ROOT / 'docs').glob('*.md'))
-# Written on other branches; drop this once both pages are in the repository.
-NOT_YET_WRITTEN = {'docs/reproducing.md'}
 
 FENCE = re.compile(r'^(```|~~~).*?^\1', re.MULTILINE | re.DOTALL)
 CODE_SPAN = re.compile(r'`[^`\n]*`')
@@ -34,7 +32,7 @@ def anchors(text):
     return found
 
 
-def broken_links(page, root=ROOT, not_yet_written=()):
+def broken_links(page):
     """Return (target, reason) of each relative link of ``page`` that does not resolve."""
     text = page.read_text(encoding='utf-8')
     broken = []
@@ -44,8 +42,7 @@ def broken_links(page, root=ROOT, not_yet_written=()):
         path, _, anchor = target.partition('#')
         resolved = (page.parent / path).resolve() if path else page
         if not resolved.exists():
-            if resolved.relative_to(root).as_posix() not in not_yet_written:
-                broken.append((target, 'no such file'))
+            broken.append((target, 'no such file'))
             continue
         if anchor and resolved.suffix == '.md':
             if anchor not in anchors(resolved.read_text(encoding='utf-8')):
@@ -55,7 +52,7 @@ def broken_links(page, root=ROOT, not_yet_written=()):
 
 @pytest.mark.parametrize('page', PAGES, ids=lambda page: page.relative_to(ROOT).as_posix())
 def test_relative_links_resolve(page):
-    assert broken_links(page, not_yet_written=NOT_YET_WRITTEN) == []
+    assert broken_links(page) == []
 
 
 def test_readme_links_every_docs_page():
@@ -74,7 +71,7 @@ def test_checker_reports_missing_files_and_headings(tmp_path):
         '[ok](#running-the-nodes-in-one-process) [ok](https://example.org/x.md)\n'
         '`[code span](missing.md)`\n```\n[fenced](missing.md)\n```\n'
         '[gone](docs/gone.md) [bad](docs/other.md#faults) [bad](#nothing)\n'
-        '![figure](docs/figures/none.png) [later](docs/later.md)\n')
-    assert broken_links(page, root=tmp_path, not_yet_written={'docs/later.md'}) == [
+        '![figure](docs/figures/none.png)\n')
+    assert broken_links(page) == [
         ('docs/gone.md', 'no such file'), ('docs/other.md#faults', 'no such heading'),
         ('#nothing', 'no such heading'), ('docs/figures/none.png', 'no such file')]
