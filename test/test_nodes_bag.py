@@ -140,7 +140,12 @@ def test_a_node_destroyed_before_the_end_closes_the_bag_it_has(tmp_path):
     with Episode(setup, output_dir=str(tmp_path)) as episode:
         while episode.plant.sample < 20:
             episode.executor.spin_once(timeout_sec=1.0)
-    assert not (tmp_path / SUMMARY_FILE).exists()
+        recorder = episode.recorder
+    # What arrived is written, marked incomplete, and the process would exit with status 1.
+    summary = json.loads((tmp_path / SUMMARY_FILE).read_text())
+    assert summary['reason'] == 'interrupted' and summary['complete'] is False
+    assert summary['incomplete'].startswith('the recorder was stopped before the episode ended')
+    assert 20 <= summary['samples'] < SAMPLES and recorder.exit_status == 1
     info = yaml.safe_load((tmp_path / BAG_DIR / 'metadata.yaml').read_text())[
         'rosbag2_bagfile_information']
     summary, _, _ = read_bag(tmp_path / BAG_DIR / MCAP_FILE)

@@ -12,7 +12,7 @@ require_rclpy()
 
 from delay_lqr_ros.core.simulation import peaks  # noqa: E402
 from delay_lqr_ros.nodes.recorder.files import write_files  # noqa: E402
-from delay_lqr_ros.nodes.recorder.log import EpisodeLog, RecordingError  # noqa: E402
+from delay_lqr_ros.nodes.recorder.log import EpisodeLog, LISTED_RUNS  # noqa: E402
 
 T_NS = 2_000_000
 
@@ -53,20 +53,56 @@ def test_histories_and_peaks():
     assert result.peaks()['force_N'] == 30.0
 
 
-def test_fewer_samples_than_announced_is_an_error():
-    with pytest.raises(RecordingError, match='expected 5 samples'):
-        filled_log(4, [0] * 4).result(samples=5)
+def test_fewer_samples_than_announced_are_gaps_of_nan_rows():
+    result = filled_log(4, [0] * 4).result(samples=5)
+    assert result.samples == 5 and not result.complete
+    assert result.gaps == {topic: [[4, 4]] for topic in (
+        'state', 'floor_acceleration', 'ground_acceleration', 'actuator_command')}
+    assert np.isnan(result.drift[4]).all() and np.isfinite(result.drift[:4]).all()
+    summary = result.summary()
+    assert summary['lost'] == dict.fromkeys(result.gaps, 1)
+    assert summary['incomplete'].startswith('state: 1 samples missing (4);')
+    # The peaks are those of the samples that arrived (filled_log's values at k = 3).
+    assert summary['drift_m'] == [3e-3, 3e-3] and summary['force_N'] == 30.0
 
 
-def test_a_gap_in_the_stamps_is_an_error():
+def test_a_lost_sample_is_a_gap_and_a_message_off_its_instant_is_ignored():
     log = filled_log(2, [0, 0])
-    log.add('state', 3 * T_NS, np.zeros(4))
-    for channel in ('accel', 'ground', 'command', 'applied'):
-        log.add(channel, 2 * T_NS, np.zeros(2) if channel == 'accel' else
-                0.0 if channel == 'ground' else np.zeros(1))
-    with pytest.raises(RecordingError, match='state: sample 2 expected at 4000000 ns, got '
-                       '6000000 ns'):
-        log.result()
+    log.add('state', 3 * T_NS, np.array([1.0, 2.0, 3.0, 4.0]))
+    log.add('state', 3 * T_NS + 1, np.full(4, 9.0))
+    for k in (2, 3):
+        log.add('accel', k * T_NS, np.zeros(2))
+        log.add('ground', k * T_NS, 0.0)
+        log.add('command', k * T_NS, np.zeros(1))
+    result = log.result(samples=4)
+    assert result.gaps == {'state': [[2, 2]]} and not result.complete
+    assert result.incomplete == 'state: 1 samples missing (2)'
+    assert np.isnan(result.drift[2]).all() and np.isnan(result.drift_velocity[2]).all()
+    np.testing.assert_array_equal(result.drift[3], [1.0, 2.0])
+    np.testing.assert_array_equal(result.accel[2], [0.0, 0.0])
+
+
+def test_runs_of_gaps_listed_in_a_summary_are_bounded():
+    log = filled_log(0, [])
+    every_other = range(0, 2 * LISTED_RUNS + 10, 2)
+    for k in every_other:
+        for channel, width in (('state', 4), ('accel', 2), ('ground', 1), ('command', 1)):
+            log.add(channel, k * T_NS, np.zeros(width))
+    summary = log.result(samples=2 * len(every_other)).summary()
+    assert summary['lost']['state'] == len(every_other)
+    assert summary['gaps']['state'] == [[k, k] for k in range(1, 2 * LISTED_RUNS, 2)]
+    assert summary['incomplete'].count('...') == 4
+
+
+def test_peak_commanded_and_applied_forces_are_of_every_message():
+    log = filled_log(3, [0, T_NS, 2 * T_NS])
+    log.add('applied', 2 * T_NS + 1, np.array([-75.0]))  # acts after the last sample
+    log.add('command', 5 * T_NS + 7, np.array([-55.0]))  # off any sample instant
+    result = log.result(samples=3)
+    assert result.force_applied_N == 75.0 and result.force_commanded_N == 55.0
+    assert result.peaks()['force_N'] == 20.0
+    summary = result.summary()
+    assert (summary['force_commanded_N'], summary['force_applied_N']) == (55.0, 75.0)
 
 
 def test_files(tmp_path):
@@ -75,7 +111,9 @@ def test_files(tmp_path):
     summary = json.loads(paths[0].read_text())
     assert summary == {**result.peaks(), 'samples': 3, 'reason': 'completed',
                        'diverged_at': None, 'saturated_samples': 2, 'spectral_radius': None,
-                       'dropped': {}, 'error': None}
+                       'dropped': {}, 'error': None, 'force_commanded_N': 20.0,
+                       'force_applied_N': 20.0, 'clipped': {}, 'lost': {}, 'gaps': {},
+                       'complete': True, 'incomplete': None}
     with paths[1].open() as stream:
         rows = list(csv.reader(stream))
     assert rows[0] == ['time_s', 'drift_1_m', 'drift_2_m', 'drift_velocity_1_m_s',
@@ -84,3 +122,12 @@ def test_files(tmp_path):
     table = np.array(rows[1:], dtype=float)
     np.testing.assert_array_equal(table[:, 1], result.drift[:, 0])
     np.testing.assert_array_equal(table[:, 9], result.applied[:, 0])
+
+
+def test_a_missing_sample_is_a_nan_row_of_the_csv(tmp_path):
+    result = filled_log(3, [0, T_NS, 2 * T_NS]).result(samples=4)
+    paths = write_files(tmp_path / 'out', result)
+    assert json.loads(paths[0].read_text())['complete'] is False
+    table = np.loadtxt(paths[1], delimiter=',', skiprows=1)
+    np.testing.assert_array_equal(table[:, 0], [0.0, 0.002, 0.004, 0.006])
+    assert np.isnan(table[3, 1:9]).all() and np.isfinite(table[:3]).all()

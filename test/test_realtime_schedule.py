@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from delay_lqr_ros.nodes.recorder.log import pair_releases, RealtimeLog, RecordingError, runs
+from delay_lqr_ros.nodes.recorder.log import pair_releases, RealtimeLog, runs
 from delay_lqr_ros.nodes.schedule import ForceTimeline, ReleaseQueue, RESOLUTION_NS
 from delay_lqr_ros.nodes.timing import period_timing, spread
 
@@ -183,10 +183,14 @@ def test_the_realtime_log_is_episode_relative_with_command_gaps():
     assert result.realtime['command_to_arrival_s']['max_s'] == pytest.approx(0.0035)
 
 
-def test_the_realtime_log_refuses_a_sample_off_its_instant():
+def test_a_real_time_sample_off_its_instant_is_a_gap():
     log = make_log(3, [0, 1, 2])
     log.add('state', START + 3 * T + 1, np.array([0.0, 0.0]))
     log.add('accel', START + 3 * T, np.array([0.0]))
     log.add('ground', START + 3 * T, 0.0)
-    with pytest.raises(RecordingError, match='state: sample 3'):
-        log.result(4, realtime={'start_ns': START})
+    result = log.result(4, realtime={'start_ns': START})
+    assert result.gaps == {'state': [[3, 3]]} and not result.complete
+    assert np.isnan(result.drift[3]).all()
+    # A missing command is no gap of the recording: the plant had none to apply (zero).
+    assert result.realtime['command_gaps'] == [[3, 3]]
+    assert result.realtime['command_gap_samples'] == 1

@@ -64,7 +64,8 @@ def spin_node(node_class, args=None):
     A node whose parameters are invalid does not start: the reason is logged
     and the process exits with status 1.  A node whose teardown (after Ctrl-C
     or shutdown) takes longer than :data:`TEARDOWN_TIMEOUT` prints the stacks
-    of its threads and exits with status 1.
+    of its threads and exits with status 1.  A node with an ``exit_status``
+    attribute that is not 0 after its teardown exits with that status.
 
     Parameters
     ----------
@@ -102,3 +103,5 @@ def spin_node(node_class, args=None):
             rclpy.try_shutdown()
         finally:
             faulthandler.cancel_dump_traceback_later()
+    if getattr(node, 'exit_status', 0):
+        sys.exit(node.exit_status)

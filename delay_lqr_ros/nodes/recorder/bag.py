@@ -18,6 +18,11 @@ clock, or the simulation's /clock with ``use_sim_time``).
 
 Messages are handed to the writer :data:`WRITE_EVERY` at a time, so that
 memory stays bounded by that batch and the writer's chunk (1 MiB).
+
+A bag is either closed whole or removed: :meth:`BagRecorder.close` checks
+that the MCAP file ends with its footer and magic and that ``metadata.yaml``
+is there, and removes the bag directory when it cannot close it so (a file
+error during the episode or at the end).
 """
 
 import os
@@ -30,6 +35,8 @@ WRITE_EVERY = 1024
 BAG_VERSION = 8
 """rosbag2 metadata version written: read by Jazzy and later."""
 METADATA_FILE = 'metadata.yaml'
+MCAP_MAGIC = b'\x89MCAP0\r\n'
+"""The bytes that begin and end a whole MCAP file."""
 
 
 class BagError(ValueError):
@@ -182,16 +189,57 @@ class BagRecorder:
         Raises
         ------
         BagError
-            If writing failed (during the episode or now).
+            If writing failed (during the episode or now): the bag directory
+            is removed then, and the message says so.
         """
         self.flush()
+        paths = [self.directory / f'{self.directory.name}.mcap', self.directory / METADATA_FILE]
         if not self._closed:
             self._closed = True
             if self._error is None:
                 try:
                     self._writer.close()
+                    if not whole(paths[0]) or not paths[1].is_file():
+                        self._error = 'the MCAP file has no footer or metadata.yaml is missing'
                 except OSError as error:
                     self._error = error
+            if self._error is not None:
+                self._remove(paths)
         if self._error is not None:
-            raise BagError(f'{self.directory}: {self._error}')
-        return [self.directory / f'{self.directory.name}.mcap', self.directory / METADATA_FILE]
+            raise BagError(f'{self.directory}: {self._error}; the bag was removed')
+        return paths
+
+    def _remove(self, paths):
+        """Remove the bag's files and its directory (as much as the file system allows)."""
+        for path in paths:
+            try:
+                path.unlink(missing_ok=True)
+            except OSError:
+                pass
+        try:
+            self.directory.rmdir()
+        except OSError:
+            pass
+
+
+def whole(path):
+    """Return True if an MCAP file begins and ends with its magic (the footer written last).
+
+    Parameters
+    ----------
+    path : pathlib.Path
+
+    Returns
+    -------
+    bool
+    """
+    try:
+        with path.open('rb') as stream:
+            head = stream.read(len(MCAP_MAGIC))
+            stream.seek(0, os.SEEK_END)
+            if stream.tell() < 2 * len(MCAP_MAGIC):
+                return False
+            stream.seek(-len(MCAP_MAGIC), os.SEEK_END)
+            return head == MCAP_MAGIC and stream.read() == MCAP_MAGIC
+    except OSError:
+        return False

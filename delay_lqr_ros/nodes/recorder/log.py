@@ -15,20 +15,25 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from .. import topics
 from ..timing import spread
 from ...core.discretization import NS_PER_S
-from ...core.simulation import SimulationResult
+from ...core.simulation import peaks, SimulationResult
 
 CHANNELS = ('state', 'accel', 'ground', 'command', 'applied')
 SAMPLED = CHANNELS[:-1]
 """Channels with one message per sample, stamped kT."""
 
+TOPICS = {'state': topics.STATE, 'accel': topics.FLOOR_ACCELERATION,
+          'ground': topics.GROUND_ACCELERATION, 'command': topics.ACTUATOR_COMMAND,
+          'applied': topics.APPLIED_FORCE}
+"""The topic of each channel (the names the summary uses)."""
+
 PAIRING_WINDOW = 64
 """Commands searched ahead when pairing an applied force with the command it forwards."""
 
-
-class RecordingError(ValueError):
-    """Samples that do not form an episode (gaps, wrong stamps)."""
+LISTED_RUNS = 20
+"""Most runs of missing samples listed per topic in a summary (the count covers them all)."""
 
 
 @dataclass
@@ -63,6 +68,21 @@ class EpisodeResult(SimulationResult):
     applied_delay : ndarray, shape (N,), or None
         Real time: when U(k) reached the plant after its stamp kT [s], the
         measured command-to-application delay (NaN: not before the episode ended).
+    gaps : dict
+        Samples k < N that never arrived, ``{topic: [[first, last], ...]}``
+        (topics with gaps only); their rows are NaN in the histories.
+    complete : bool
+        False if a sample is missing or the episode ended without the plant's
+        ``episode_end``; ``incomplete`` then says what was missing.
+    incomplete : str or None
+        Why the recording is incomplete, in words (None when complete).
+    force_commanded_N, force_applied_N : float
+        Peak |force| [N] of every ``actuator_command`` received and of every
+        ``applied_force`` received (as the delay node released it, before the
+        plant's limit); 0.0 when none arrived.
+    clipped : dict
+        Every count of clipped or saturated forces that ``episode_end``
+        reports, by its key (``saturated_samples``, ``dropped.x.y``, ...).
     """
 
     reason: str = 'completed'
@@ -72,19 +92,41 @@ class EpisodeResult(SimulationResult):
     error: str = None
     realtime: dict = None
     applied_delay: np.ndarray = None
+    gaps: dict = field(default_factory=dict)
+    complete: bool = True
+    incomplete: str = None
+    force_commanded_N: float = 0.0
+    force_applied_N: float = 0.0
+    clipped: dict = field(default_factory=dict)
 
     @property
     def samples(self):
         """Number of samples recorded."""
         return len(self.time)
 
+    def peaks(self):
+        """Return the peak summary of the samples that arrived (a missing one is NaN)."""
+        def known(values):
+            return np.nan_to_num(values, nan=0.0)
+        return peaks(known(self.drift), known(self.accel), known(self.command), self.stable)
+
     def summary(self):
-        """Return the peaks and how the episode ended, as a JSON-ready dict."""
-        summary = {**self.peaks(), 'samples': self.samples, 'reason': self.reason,
+        """Return the peaks and how the episode ended, as a JSON-ready dict of bounded size.
+
+        ``lost`` counts the samples missing on each topic and ``gaps`` lists
+        their first :data:`LISTED_RUNS` runs; ``complete`` and ``incomplete``
+        say whether anything was missing and what.
+        """
+        summary = {**self.peaks(), 'force_commanded_N': self.force_commanded_N,
+                   'force_applied_N': self.force_applied_N, 'clipped': self.clipped,
+                   'samples': self.samples, 'reason': self.reason,
                    'diverged_at': self.diverged_at,
                    'saturated_samples': self.saturated_samples,
                    'spectral_radius': None if np.isnan(self.spectral_radius)
-                   else self.spectral_radius, 'dropped': self.dropped, 'error': self.error}
+                   else self.spectral_radius, 'dropped': self.dropped, 'error': self.error,
+                   'lost': {topic: run_length(gaps) for topic, gaps in self.gaps.items()},
+                   'gaps': {topic: gaps[:LISTED_RUNS] for topic, gaps in self.gaps.items()},
+                   'complete': self.complete, 'incomplete': self.incomplete}
         if self.realtime is not None:
             summary['realtime'] = self.realtime
         return summary
@@ -129,6 +171,10 @@ class _ChannelLog:
         """Return the number of samples recorded (the shortest of the counted channels)."""
         return min(self._counts[channel] for channel in self.COUNTED)
 
+    def reached(self):
+        """Return the number of messages of the longest counted channel (samples reached)."""
+        return max(self._counts[channel] for channel in self.COUNTED)
+
     def _channel(self, channel):
         """Return the stamps (m,) and values (m, width) of a channel."""
         stamps, values = self._stamps[channel], self._values[channel]
@@ -142,22 +188,17 @@ class _ChannelLog:
     def _episode(self, count, channels, reason, saturated_samples):
         """Return the EpisodeResult of ``count`` samples of episode-relative channels.
 
-        ``channels`` maps each channel to its (stamps [ns], values); the
-        sampled channels must hold one message at each kT, k < count, first.
+        ``channels`` maps each channel to its (stamps [ns], values); sample k
+        of a sampled channel is its first message stamped kT, k < count, and
+        a sample without one is NaN and listed in ``gaps``.
         """
-        counts = {channel: len(channels[channel][0]) for channel in CHANNELS}
-        if min(counts.values()) < count:
-            raise RecordingError(f'expected {count} samples on every topic, got {counts}')
         expected = np.arange(count) * self._period_ns
-        sampled = {}
+        sampled, gaps = {}, {}
         for channel in SAMPLED:
             stamps, values = channels[channel]
-            stamps = stamps[:count]
-            if not np.array_equal(stamps, expected):
-                k = int(np.argmax(stamps != expected))
-                raise RecordingError(
-                    f'{channel}: sample {k} expected at {expected[k]} ns, got {stamps[k]} ns')
-            sampled[channel] = values[:count]
+            sampled[channel], missing = self._at_samples(stamps, values, count)
+            if missing.size:
+                gaps[TOPICS[channel]] = runs(missing.tolist())
         state = sampled['state'].reshape(count, 2 * self._n)
         diverged = reason == 'diverged'
         return EpisodeResult(
@@ -167,7 +208,26 @@ class _ChannelLog:
             applied=self._acting(*channels['applied'], expected),
             ground=sampled['ground'].reshape(count), stable=not diverged,
             diverged_at=count if diverged else None, reason=reason,
-            saturated_samples=saturated_samples)
+            saturated_samples=saturated_samples, gaps=gaps, complete=not gaps,
+            incomplete=describe_gaps(gaps) if gaps else None,
+            force_commanded_N=self._peak('command'), force_applied_N=self._peak('applied'))
+
+    def _at_samples(self, stamps, values, count):
+        """Return the values at kT, k < count, (count, width) with NaN rows, and the missing k."""
+        width = values.shape[1] if values.ndim == 2 and len(values) else 1
+        k, off = np.divmod(stamps, self._period_ns)
+        at_sample = np.flatnonzero((off == 0) & (k >= 0) & (k < count))
+        ks, first = np.unique(k[at_sample], return_index=True)
+        table = np.full((count, width), np.nan)
+        table[ks] = values[at_sample[first]].reshape(len(ks), width)
+        present = np.zeros(count, dtype=bool)
+        present[ks] = True
+        return table, np.flatnonzero(~present)
+
+    def _peak(self, channel):
+        """Return the peak |value| of every message of a channel received (0.0 for none)."""
+        values = self._channel(channel)[1]
+        return float(np.max(np.abs(values))) if values.size else 0.0
 
     def _acting(self, stamps, values, times_ns):
         """Return the delivered force acting from each time on (the latest stamped <= t)."""
@@ -199,11 +259,7 @@ class EpisodeLog(_ChannelLog):
         Returns
         -------
         EpisodeResult
-
-        Raises
-        ------
-        RecordingError
-            If a channel misses samples or a sample's stamp is not kT.
+            A sample missing on a channel is NaN there and listed in ``gaps``.
         """
         count = self.count() if samples is None else samples
         channels = {channel: self._channel(channel) for channel in CHANNELS}
@@ -242,13 +298,11 @@ class RealtimeLog(_ChannelLog):
         -------
         EpisodeResult
             Samples without a command count as zero command and are listed
-            in ``realtime['command_gaps']``; ``applied`` follows the release
-            stamps (the plant applies each force on arrival: ``applied_delay``).
-
-        Raises
-        ------
-        RecordingError
-            If a channel misses samples or a sample's stamp is not start + kT.
+            in ``realtime['command_gaps']`` (the first :data:`LISTED_RUNS` runs,
+            ``command_gap_samples`` counts them all); ``applied`` follows the
+            release stamps (the plant applies each force on arrival:
+            ``applied_delay``); a sample missing on a plant channel is NaN there
+            and listed in ``gaps``.
         """
         count = self.count() if samples is None else samples
         period = self._period_ns
@@ -287,7 +341,9 @@ class RealtimeLog(_ChannelLog):
             if i < len(latencies) and 0 <= k < count:
                 delays[k] = (applied[i][0] - commands[j][0] + latencies[i]) / NS_PER_S
         realtime['command_to_arrival_s'] = spread(delays[np.isfinite(delays)] * NS_PER_S)
-        realtime['command_gaps'] = runs(sorted(set(range(count)) - set(ks.tolist())))
+        command_gaps = runs(sorted(set(range(count)) - set(ks.tolist())))
+        realtime['command_gaps'] = command_gaps[:LISTED_RUNS]
+        realtime['command_gap_samples'] = run_length(command_gaps)
         return replace(result, realtime=realtime, applied_delay=delays)
 
 
@@ -315,6 +371,22 @@ def pair_releases(commands, applied):
                 i = j + 1
                 break
     return pairs
+
+
+def run_length(runs_):
+    """Return the number of integers in runs [[first, last], ...]."""
+    return sum(last - first + 1 for first, last in runs_)
+
+
+def describe_gaps(gaps):
+    """Return the samples missing on each topic, in words (the first runs of each)."""
+    def run_text(first, last):
+        return str(first) if first == last else f'{first}-{last}'
+    return '; '.join(
+        f"{topic}: {run_length(topic_runs)} samples missing ("
+        + ', '.join(run_text(*run) for run in topic_runs[:5])
+        + (', ...' if len(topic_runs) > 5 else '') + ')'
+        for topic, topic_runs in gaps.items())
 
 
 def runs(indices):

@@ -31,6 +31,7 @@ answering the last sample.
 from dataclasses import replace
 import json
 import pathlib
+import time
 
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -39,7 +40,7 @@ from std_msgs.msg import Empty, String
 
 from .bag import BagError, BagRecorder
 from .files import BAG_DIR, write_files
-from .log import CHANNELS, EpisodeLog, RealtimeLog, RecordingError
+from .log import CHANNELS, EpisodeLog, RealtimeLog
 from .. import topics
 from ..executor import spin_node
 from ..faults import InputGuard, MONOTONIC, STRICT
@@ -48,6 +49,12 @@ from .. import wire
 from .params import check_recorder, RECORDER_SPECS
 from ..common_params import REALTIME
 from ..parameters import ParameterSet
+
+CLIP_WORDS = ('clip', 'saturat')
+"""A count in episode_end whose key holds one of these is reported under ``clipped``."""
+
+SILENCE_CHECK = 0.5
+"""Wall-clock period [s] of the check for a loop that fell silent."""
 
 FINISH_GRACE = 0.5
 """Real-time mode: longest wait [s, wall clock] for the last command after episode_end."""
@@ -75,6 +82,12 @@ class RecorderNode(Node):
         self._end = None
         self._graced = False
         self._result = None
+        self.exit_status = 0
+        """What the process should exit with: 1 if the files are incomplete or not written."""
+        self._arrivals = self._arrivals_seen = 0
+        self._last_arrival = time.monotonic()
+        self._silence_timer = self.create_timer(
+            SILENCE_CHECK, self._on_silence_check, clock=Clock(clock_type=ClockType.SYSTEM_TIME))
         self.done = Future()
         """Completed with the EpisodeResult when the episode is recorded."""
         inputs = (
@@ -117,11 +130,21 @@ class RecorderNode(Node):
         return self._bag.subscribe(self, msg_type, topic, callback, qos, raw=raw)
 
     def destroy_node(self):
-        """Close the bag if the episode did not close it (its messages so far), then destroy."""
-        if self._bag is not None and not self._bag.closed:
+        """Record what arrived of an unfinished episode, close the bag, then destroy.
+
+        A node stopped after messages arrived and before the episode was
+        recorded writes the files as incomplete and sets :attr:`exit_status` to 1.
+        """
+        if self._result is None and self._arrivals:
+            self.exit_status = 1
+            self._read_received()
+            self._finish(self._end or {'samples': self._log.reached(), 'reason': 'interrupted'},
+                         'the recorder was stopped before the episode ended', publish=False)
+        elif self._bag is not None and not self._bag.closed:
             try:
                 self._bag.close()
             except BagError as error:
+                self.exit_status = 1
                 self.get_logger().error(str(error))
         super().destroy_node()
 
@@ -147,6 +170,7 @@ class RecorderNode(Node):
         keep = received.append
 
         def receive(data):
+            self._arrivals += 1
             keep(data)
             if len(received) >= READ_EVERY:
                 self._read_channel(channel)
@@ -176,63 +200,96 @@ class RecorderNode(Node):
 
     def _on_end(self, msg):
         try:
-            end = json.loads(msg.data)
-            end = {'samples': int(end['samples']), 'reason': str(end['reason']),
-                   'saturated_samples': int(end.get('saturated_samples', 0))}
+            plant = json.loads(msg.data)
+            end = {'samples': int(plant['samples']), 'reason': str(plant['reason']),
+                   'saturated_samples': int(plant.get('saturated_samples', 0))}
         except (ValueError, KeyError, TypeError) as error:
-            self.get_logger().error(f'episode_end: unreadable {msg.data!r} ({error})')
+            self.get_logger().error(f'episode_end: unreadable {msg.data[:200]!r} ({error})')
             return
-        plant = json.loads(msg.data)
+        if self._result is not None or self._end is not None:
+            return
         dropped = plant.get('dropped')
         self._plant_end = {'dropped': dropped if isinstance(dropped, dict) else {},
-                           'error': plant.get('error')}
+                           'error': plant.get('error'), 'clipped': clip_counts(plant)}
+        wall = Clock(clock_type=ClockType.SYSTEM_TIME)
         if self._config.mode == REALTIME:
             end['realtime'] = plant.get('realtime')
-            self._grace = self.create_timer(
-                FINISH_GRACE, self._on_grace, clock=Clock(clock_type=ClockType.SYSTEM_TIME))
+            self._grace = self.create_timer(FINISH_GRACE, self._on_grace, clock=wall)
         self._end = end
+        self._finish_timer = self.create_timer(
+            self._config.finish_timeout, self._on_finish_timeout, clock=wall)
         self._try_finish()
 
     def _on_grace(self):
         self._grace.cancel()
         self._graced = True
-        if self._end is not None:
-            self._try_finish()
+        self._try_finish()
 
-    def _try_finish(self):
-        if self._result is not None:
+    def _on_finish_timeout(self):
+        self._finish_timer.cancel()
+        self._try_finish(final=True)
+
+    def _on_silence_check(self):
+        """End an episode whose loop fell silent without an episode_end."""
+        if self._result is not None or self._end is not None or not self._arrivals:
             return
-        # Lockstep: every channel has a message per sample (a cheap count before reading).
-        if self._config.mode != REALTIME and not self._all_received(self._end['samples']):
+        now = time.monotonic()
+        if self._arrivals != self._arrivals_seen:
+            self._arrivals_seen, self._last_arrival = self._arrivals, now
+            return
+        silent = now - self._last_arrival
+        if silent < self._config.silence_timeout:
             return
         self._read_received()
-        if self._log.count() < self._end['samples']:
+        self._finish({'samples': self._log.reached(), 'reason': 'recorder_timeout'},
+                     f'no episode_end: no loop message for {silent:.3g} s')
+
+    def _try_finish(self, final=False):
+        """Record the episode once its samples are in, or with gaps when ``final``."""
+        if self._result is not None or self._end is None:
             return
-        if (self._config.mode == REALTIME and not self._graced
-                and not self._log.commanded(self._end['samples'] - 1)):
+        samples = self._end['samples']
+        # Lockstep: every channel has a message per sample (a cheap count before reading).
+        if (not final and self._config.mode != REALTIME
+                and not self._all_received(samples)):
             return
-        try:
-            result = self._log.result(**self._end)
-        except RecordingError as error:
-            self.get_logger().error(f'episode not recorded: {error}')
-            self._end = None
+        self._read_received()
+        if not final and self._log.count() < samples:
             return
-        result = replace(result, **self._faults())
+        if (not final and self._config.mode == REALTIME and not self._graced
+                and not self._log.commanded(samples - 1)):
+            return
+        self._finish(self._end)
+
+    def _finish(self, end, missing=None, publish=True):
+        """Record the episode ``end`` describes, publish its summary and write its files.
+
+        ``missing`` says why the episode is incomplete beyond its gaps (no
+        episode_end, the node stopped); ``publish`` False when the node is stopping.
+        """
+        result = replace(self._log.result(**end), **self._faults())
+        if missing is not None:
+            result = replace(result, complete=False, incomplete='; '.join(
+                filter(None, (missing, result.incomplete))))
         self._result = result
         summary = result.summary()
-        self._publish(summary, complete=True)
-        failed = not result.stable or result.reason != 'completed'
+        if publish:
+            self._publish(summary)
+        failed = not result.stable or result.reason != 'completed' or not result.complete
         log = self.get_logger().error if failed else self.get_logger().info
         log(f'episode {result.reason}: {result.samples} samples, peak drift '
             f"{max(summary['drift_m'], default=0.0):.4g} m, peak accel "
-            f"{max(summary['accel_m_s2'], default=0.0):.4g} m/s^2, peak force "
-            f"{summary['force_N']:.4g} N" + ('' if result.stable else ', UNSTABLE (diverged)')
-            + (f', {result.saturated_samples} saturated' if result.saturated_samples else '')
-            + (f', dropped {result.dropped}' if result.dropped else ''))
+            f"{max(summary['accel_m_s2'], default=0.0):.4g} m/s^2, peak force commanded "
+            f'{result.force_commanded_N:.4g} N, applied {result.force_applied_N:.4g} N'
+            + ('' if result.stable else ', UNSTABLE (diverged)')
+            + ''.join(f', {count} {key}' for key, count in result.clipped.items() if count)
+            + (f', dropped {result.dropped}' if result.dropped else '')
+            + ('' if result.complete else f', INCOMPLETE: {result.incomplete}'))
         if self._config.output_dir:
             try:
                 paths = write_files(self._config.output_dir, result, self._bag)
             except (OSError, BagError) as error:
+                self.exit_status = 1
                 self.get_logger().error(f'output_dir {self._config.output_dir!r}: {error}')
             else:
                 self.get_logger().info(f"wrote {', '.join(str(p) for p in paths)}")
@@ -240,25 +297,47 @@ class RecorderNode(Node):
 
     def _on_request(self, msg):
         if self._result is not None:
-            self._publish(self._result.summary(), complete=True)
+            self._publish(self._result.summary())
             return
         self._read_received()
-        try:
-            summary = self._log.result(reason='running').summary()
-        except RecordingError as error:
-            self.get_logger().error(f'peaks_request: {error}')
-            return
-        self._publish(summary, complete=False)
+        result = replace(self._log.result(reason='running'), **self._faults())
+        self._publish({**result.summary(), 'complete': False})
 
     def _faults(self):
-        """Return the drops of the plant and the recorder and the plant's error."""
+        """Return the drops of the plant and the recorder, the plant's error and clip counts."""
         dropped = {'plant': self._plant_end.get('dropped'), 'recorder': self._guard.dropped}
         return {'dropped': {node: counts for node, counts in dropped.items() if counts},
-                'error': self._plant_end.get('error')}
+                'error': self._plant_end.get('error'),
+                'clipped': self._plant_end.get('clipped', {})}
 
-    def _publish(self, summary, complete):
-        self._peaks_pub.publish(String(data=json.dumps(
-            {**summary, **self._faults(), 'complete': complete})))
+    def _publish(self, summary):
+        self._peaks_pub.publish(String(data=json.dumps(summary)))
+
+
+def clip_counts(end):
+    """Return every count of ``end`` whose key names clipping or saturation.
+
+    Parameters
+    ----------
+    end : dict
+        The plant's ``episode_end``.
+
+    Returns
+    -------
+    dict
+        ``{key: count}``, nested keys joined with dots (``'dropped.applied_force.clipped'``).
+    """
+    counts = {}
+
+    def walk(value, path):
+        if isinstance(value, dict):
+            for key, item in value.items():
+                walk(item, f'{path}.{key}' if path else str(key))
+        elif (isinstance(value, (int, float)) and not isinstance(value, bool)
+              and any(word in path.rsplit('.', 1)[-1].lower() for word in CLIP_WORDS)):
+            counts[path] = value
+    walk(end, '')
+    return counts
 
 
 def main(args=None):

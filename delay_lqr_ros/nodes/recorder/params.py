@@ -3,11 +3,18 @@
 from dataclasses import dataclass
 
 from ..common_params import check_common, Common, COMMON_SPECS, MODE_SPEC
-from ..parameters import Spec, STRING
+from ..parameters import DOUBLE, Spec, STRING
 
 RECORDER_SPECS = COMMON_SPECS + (MODE_SPEC,) + (
     Spec('output_dir', STRING, '', 'Directory for summary.json, histories.csv and (if set when '
          "the node starts) the MCAP bag, written as messages arrive; '' = write nothing"),
+    Spec('finish_timeout', DOUBLE, 2.0, 'Wall-clock wait [s] after episode_end for the samples '
+         'it announces; then the episode is recorded with the missing ones as gaps',
+         low=0.0, high=600.0, low_open=True, unit='s'),
+    Spec('silence_timeout', DOUBLE, 15.0, 'Wall-clock wait [s] without any loop message and '
+         "no episode_end before the episode is recorded as incomplete ('recorder_timeout'); "
+         'longer than the plant\'s peer_timeout', low=0.0, high=3600.0, low_open=True,
+         unit='s'),
 )
 
 
@@ -18,6 +25,8 @@ class RecorderConfig:
     common: Common
     output_dir: str
     mode: str
+    finish_timeout: float
+    silence_timeout: float
 
 
 def check_recorder(values):
@@ -32,4 +41,5 @@ def check_recorder(values):
     -------
     RecorderConfig
     """
-    return RecorderConfig(check_common(values)[0], values['output_dir'], values['mode'])
+    return RecorderConfig(check_common(values)[0], values['output_dir'], values['mode'],
+                          values['finish_timeout'], values['silence_timeout'])
