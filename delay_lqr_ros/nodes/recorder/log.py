@@ -383,7 +383,7 @@ def describe_gaps(gaps):
     def run_text(first, last):
         return str(first) if first == last else f'{first}-{last}'
     return '; '.join(
-        f"{topic}: {run_length(topic_runs)} samples missing ("
+        f'{topic}: {run_length(topic_runs)} samples missing ('
         + ', '.join(run_text(*run) for run in topic_runs[:5])
         + (', ...' if len(topic_runs) > 5 else '') + ')'
         for topic, topic_runs in gaps.items())

@@ -13,7 +13,7 @@ RECORDER_SPECS = COMMON_SPECS + (MODE_SPEC,) + (
          low=0.0, high=600.0, low_open=True, unit='s'),
     Spec('silence_timeout', DOUBLE, 15.0, 'Wall-clock wait [s] without any loop message and '
          "no episode_end before the episode is recorded as incomplete ('recorder_timeout'); "
-         'longer than the plant\'s peer_timeout', low=0.0, high=3600.0, low_open=True,
+         "longer than the plant's peer_timeout", low=0.0, high=3600.0, low_open=True,
          unit='s'),
 )
 
