@@ -8,6 +8,8 @@ while a slow subscriber (the recorder) catches up.  They are volatile, so any
 reliable publisher or subscriber (``ros2 topic echo``, a user's own
 controller) matches them.  The end-of-episode and peaks messages are
 transient-local: a subscriber that joins late still receives the last one.
+The real-time plant's arrival latencies come in chunks on their own topic, so
+that ``episode_end`` keeps a bounded size.
 """
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -19,6 +21,7 @@ GROUND_ACCELERATION = 'ground_acceleration'
 ACTUATOR_COMMAND = 'actuator_command'
 APPLIED_FORCE = 'applied_force'
 EPISODE_END = 'episode_end'
+ARRIVAL_LATENCIES = 'arrival_latencies'
 PEAKS = 'peaks'
 PEAKS_REQUEST = 'peaks_request'
 

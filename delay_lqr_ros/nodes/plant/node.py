@@ -58,7 +58,8 @@ class PlantNode(Node):
         self._outputs = PlantOutputs(
             state=self._state_pub, accel=self._accel_pub, ground=self._ground_pub,
             clock=self.create_publisher(ClockMsg, topics.CLOCK, topics.CLOCK_QOS),
-            guard=self._guard)
+            guard=self._guard,
+            arrivals=self.create_publisher(String, topics.ARRIVAL_LATENCIES, topics.LOOP_QOS))
         self._running = False
         self._finished = False
         self._config = None

@@ -9,11 +9,18 @@ plant integrates it exactly with those segments and publishes sample k + 1
 last one) until a force arrives again; it looks at the samples the plant
 publishes on time, not at those it catches up after a missed tick (their
 forces may still wait in its own queue).  ``episode_end`` then carries a
-``realtime`` report: the start, tick jitter, late samples, missed ticks,
-release-to-arrival latency and the watchdog's gaps.
+``realtime`` report of bounded size: the start, tick jitter, late samples,
+missed ticks, the spread of the release-to-arrival latency, the number of
+``arrivals`` and the watchdog's first :data:`LISTED_GAPS` gaps.  The latency of
+each arrival goes out on ``arrival_latencies`` (std_msgs/String, JSON
+``{"first": i, "latencies_ns": [...]}``), :data:`ARRIVALS_EVERY` arrivals a
+message and the rest before ``episode_end``.
 """
 
+import json
+
 from rclpy.clock import Clock, ClockType
+from std_msgs.msg import String
 
 from .. import topics
 from .stepper import Stepper
@@ -25,6 +32,12 @@ from ...core.simulation import saturate
 FUTURE_TOLERANCE_NS = 1_000_000
 """A force that arrives more than this before its release stamp is reported
 (the delay node's clock is ahead of the plant's, or it runs in lockstep mode)."""
+
+ARRIVALS_EVERY = 256
+"""Arrival latencies published in one ``arrival_latencies`` message."""
+
+LISTED_GAPS = 20
+"""Most watchdog gaps listed in ``episode_end`` (``events`` counts them all)."""
 
 
 class RealtimeStepper(Stepper):
@@ -44,6 +57,7 @@ class RealtimeStepper(Stepper):
         self._published = []
         self._missed = 0
         self._tripped = False
+        self._sent = 0
 
     def configure(self, config):
         """Take a changed configuration (``force_limit``, the watchdog)."""
@@ -73,7 +87,10 @@ class RealtimeStepper(Stepper):
         stamp, force = force
         now = self._wall.now().nanoseconds
         logger = self._node.get_logger()
-        if not self._timeline.arrive(now, stamp, force):
+        arrived = self._timeline.arrive(now, stamp, force)
+        if len(self._timeline.latencies_ns) - self._sent >= ARRIVALS_EVERY:
+            self._send_arrivals()
+        if not arrived:
             logger.warning(
                 f'applied_force released at {stamp} ns, before the previous one: ignored',
                 throttle_duration_sec=1.0)
@@ -89,7 +106,16 @@ class RealtimeStepper(Stepper):
         if self._timeline is None:
             return {}
         self._tick_timer.cancel()
+        self._send_arrivals()
         return {'realtime': self._report()}
+
+    def _send_arrivals(self):
+        """Publish the arrival latencies not sent yet."""
+        latencies = self._timeline.latencies_ns
+        if len(latencies) > self._sent:
+            self._outputs.arrivals.publish(String(data=json.dumps(
+                {'first': self._sent, 'latencies_ns': latencies[self._sent:]})))
+            self._sent = len(latencies)
 
     def _publish_sample(self, now):
         """Publish sample k; the watchdog looks only when the plant is on time."""
@@ -146,9 +172,9 @@ class RealtimeStepper(Stepper):
             **period_timing(self._published, self._period_ns),
             'missed_ticks': self._missed,
             'release_to_arrival_s': spread(timeline.latencies_ns),
-            'arrival_latencies_ns': timeline.latencies_ns,
+            'arrivals': len(timeline.latencies_ns),
             'stale_forces': timeline.stale,
             'watchdog': {'action': config.watchdog_action,
                          'timeout_s': config.watchdog_timeout,
-                         'events': len(timeline.gaps), 'gaps': timeline.gaps},
+                         'events': len(timeline.gaps), 'gaps': timeline.gaps[:LISTED_GAPS]},
         }

@@ -33,6 +33,7 @@ class PlantOutputs:
     ground: object
     clock: object
     guard: object
+    arrivals: object
 
 
 class Stepper:

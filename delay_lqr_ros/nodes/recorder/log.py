@@ -338,7 +338,7 @@ class RealtimeLog(_ChannelLog):
         delays = np.full(count, np.nan)
         for j, i in pairs:
             k = (commands[j][0] - start) // period
-            if i < len(latencies) and 0 <= k < count:
+            if i < len(latencies) and latencies[i] is not None and 0 <= k < count:
                 delays[k] = (applied[i][0] - commands[j][0] + latencies[i]) / NS_PER_S
         realtime['command_to_arrival_s'] = spread(delays[np.isfinite(delays)] * NS_PER_S)
         command_gaps = runs(sorted(set(range(count)) - set(ks.tolist())))

@@ -56,6 +56,9 @@ CLIP_WORDS = ('clip', 'saturat')
 SILENCE_CHECK = 0.5
 """Wall-clock period [s] of the check for a loop that fell silent."""
 
+MAX_ARRIVALS = 10_000_000
+"""Most arrival latencies kept (a bound on the memory a flood of them may take)."""
+
 FINISH_GRACE = 0.5
 """Real-time mode: longest wait [s, wall clock] for the last command after episode_end."""
 
@@ -114,6 +117,10 @@ class RecorderNode(Node):
             String, topics.EPISODE_END, self._on_end, topics.LATCHED_QOS))
         self._subs.append(self.create_subscription(
             Empty, topics.PEAKS_REQUEST, self._on_request, topics.LOOP_QOS))
+        self._latencies = {}
+        """The plant's arrival latencies [ns] by arrival index (real time)."""
+        self._subs.append(self.create_subscription(
+            String, topics.ARRIVAL_LATENCIES, self._on_latencies, topics.LOOP_QOS))
 
     def _open_bag(self, output_dir):
         if not output_dir:
@@ -203,6 +210,9 @@ class RecorderNode(Node):
             plant = json.loads(msg.data)
             end = {'samples': int(plant['samples']), 'reason': str(plant['reason']),
                    'saturated_samples': int(plant.get('saturated_samples', 0))}
+            realtime = plant.get('realtime')
+            realtime = dict(realtime, arrivals=min(int(realtime.get('arrivals', 0)),
+                                                   MAX_ARRIVALS)) if realtime else None
         except (ValueError, KeyError, TypeError) as error:
             self.get_logger().error(f'episode_end: unreadable {msg.data[:200]!r} ({error})')
             return
@@ -213,12 +223,34 @@ class RecorderNode(Node):
                            'error': plant.get('error'), 'clipped': clip_counts(plant)}
         wall = Clock(clock_type=ClockType.SYSTEM_TIME)
         if self._config.mode == REALTIME:
-            end['realtime'] = plant.get('realtime')
+            end['realtime'] = realtime
             self._grace = self.create_timer(FINISH_GRACE, self._on_grace, clock=wall)
         self._end = end
         self._finish_timer = self.create_timer(
             self._config.finish_timeout, self._on_finish_timeout, clock=wall)
         self._try_finish()
+
+    def _on_latencies(self, msg):
+        try:
+            chunk = json.loads(msg.data)
+            first, latencies = int(chunk['first']), [int(v) for v in chunk['latencies_ns']]
+        except (ValueError, KeyError, TypeError) as error:
+            self.get_logger().error(
+                f'arrival_latencies: unreadable {msg.data[:200]!r} ({error})')
+            return
+        if len(self._latencies) < MAX_ARRIVALS and first >= 0:
+            self._latencies.update(zip(range(first, first + len(latencies)), latencies))
+        self._try_finish()
+
+    def _with_latencies(self, end):
+        """Return a real-time ``end`` with the arrival latencies received (None: missing)."""
+        realtime = end.get('realtime')
+        if not realtime:
+            return end
+        latencies = [self._latencies.get(i) for i in range(realtime['arrivals'])]
+        missing = latencies.count(None)
+        return {**end, 'realtime': {**realtime, 'arrival_latencies_ns': latencies,
+                                    'arrival_latencies_missing': missing}}
 
     def _on_grace(self):
         self._grace.cancel()
@@ -256,8 +288,9 @@ class RecorderNode(Node):
         self._read_received()
         if not final and self._log.count() < samples:
             return
-        if (not final and self._config.mode == REALTIME and not self._graced
-                and not self._log.commanded(samples - 1)):
+        if not final and self._config.mode == REALTIME and (
+                (not self._graced and not self._log.commanded(samples - 1))
+                or len(self._latencies) < (self._end['realtime'] or {}).get('arrivals', 0)):
             return
         self._finish(self._end)
 
@@ -267,7 +300,7 @@ class RecorderNode(Node):
         ``missing`` says why the episode is incomplete beyond its gaps (no
         episode_end, the node stopped); ``publish`` False when the node is stopping.
         """
-        result = replace(self._log.result(**end), **self._faults())
+        result = replace(self._log.result(**self._with_latencies(end)), **self._faults())
         if missing is not None:
             result = replace(result, complete=False, incomplete='; '.join(
                 filter(None, (missing, result.incomplete))))
