@@ -1,0 +1,125 @@
+"""The recorder always finishes: lost samples are gaps, a silent loop ends the recording.
+
+A test node publishes an episode's messages as the plant, controller and delay node would
+(serialized, stamped kT), leaving some out; the recorder must record the episode with those
+samples as gaps (NaN rows, ``complete: false``) within its ``finish_timeout`` of
+``episode_end``, or within its ``silence_timeout`` when no ``episode_end`` comes.
+"""
+
+import json
+
+import numpy as np
+import pytest
+
+from conftest import require_rclpy
+
+require_rclpy()
+
+from rclpy.node import Node  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+from std_msgs.msg import String  # noqa: E402
+
+from delay_lqr_ros.harness import run_episode  # noqa: E402
+from delay_lqr_ros.nodes import topics, wire  # noqa: E402
+from delay_lqr_ros.nodes.executor import make_executor  # noqa: E402
+from delay_lqr_ros.nodes.recorder.files import HISTORIES_FILE, SUMMARY_FILE  # noqa: E402
+from delay_lqr_ros.nodes.recorder.node import RecorderNode  # noqa: E402
+
+SAMPLES = 40
+FINISH_TIMEOUT = 0.5
+SILENCE_TIMEOUT = 1.0
+WAIT = 30.0
+"""Longest wait [s] for the recorder: far beyond its timeouts, only there to stop a hang."""
+
+
+@pytest.fixture
+def rig(ros_context, setup, tmp_path, request):
+    """Return a recorder writing into tmp_path, a node publishing on its topics, the executor."""
+    namespace = f'/recorder_finish_{request.node.name[:40]}'
+    options = {'context': ros_context, 'namespace': namespace}
+    recorder = RecorderNode(parameter_overrides=[
+        Parameter('output_dir', value=str(tmp_path)),
+        Parameter('finish_timeout', value=FINISH_TIMEOUT),
+        Parameter('silence_timeout', value=SILENCE_TIMEOUT)], **options)
+    source = Node('source', **options)
+    executor = make_executor(context=ros_context)
+    executor.add_node(recorder)
+    executor.add_node(source)
+    try:
+        yield recorder, source, executor
+    finally:
+        executor.shutdown()
+        recorder.destroy_node()
+        source.destroy_node()
+
+
+def publish_episode(setup, source, executor, lost):
+    """Publish SAMPLES samples on every loop topic but those in ``lost`` ({topic: {k}})."""
+    n, r = setup.building.n, setup.building.r
+    period_ns = round(setup.sample_period * 1e9)
+    formats = {topics.STATE: (wire.state_format(n), 2 * n),
+               topics.FLOOR_ACCELERATION: (wire.floor_acceleration_format(n), n),
+               topics.GROUND_ACCELERATION: (wire.ground_format(), 1),
+               topics.ACTUATOR_COMMAND: (wire.force_format(r), r),
+               topics.APPLIED_FORCE: (wire.force_format(r), r)}
+    publishers = {topic: source.create_publisher(layout.msg_type, topic, topics.LOOP_QOS)
+                  for topic, (layout, _) in formats.items()}
+    while any(publisher.get_subscription_count() == 0 for publisher in publishers.values()):
+        executor.spin_once(timeout_sec=0.05)
+    for k in range(SAMPLES):
+        for topic, (layout, width) in formats.items():
+            if k not in lost.get(topic, ()):
+                publishers[topic].publish(layout.encode(k * period_ns, np.full(width, k + 1.0)))
+        executor.spin_once(timeout_sec=0.0)
+
+
+def test_a_lost_sample_is_a_gap_of_nan_rows_and_the_episode_incomplete(
+        setup, rig, tmp_path):
+    recorder, source, executor = rig
+    publish_episode(setup, source, executor, {topics.STATE: {7, 8}, topics.GROUND_ACCELERATION:
+                                              {SAMPLES - 1}})
+    end = source.create_publisher(String, topics.EPISODE_END, topics.LATCHED_QOS)
+    end.publish(String(data=json.dumps({'samples': SAMPLES, 'reason': 'completed'})))
+    executor.spin_until_future_complete(recorder.done, timeout_sec=WAIT)
+    assert recorder.done.done()
+    summary = json.loads((tmp_path / SUMMARY_FILE).read_text())
+    assert summary['complete'] is False and summary['samples'] == SAMPLES
+    assert summary['gaps'] == {'state': [[7, 8]], 'ground_acceleration': [[SAMPLES - 1] * 2]}
+    assert summary['lost'] == {'state': 2, 'ground_acceleration': 1}
+    assert summary['incomplete'] == ('state: 2 samples missing (7-8); ground_acceleration: '
+                                     f'1 samples missing ({SAMPLES - 1})')
+    table = np.loadtxt(tmp_path / HISTORIES_FILE, delimiter=',', skiprows=1)
+    n = setup.building.n
+    assert np.isnan(table[7:9, 1:1 + 2 * n]).all()
+    np.testing.assert_array_equal(table[9, 1:1 + 2 * n], 10.0)
+    assert np.isnan(table[SAMPLES - 1, 1 + 3 * n])
+    # Peaks of what arrived: the largest value published is SAMPLES (sample SAMPLES - 1).
+    assert summary['drift_m'] == [float(SAMPLES)] * n
+    assert summary['force_commanded_N'] == summary['force_applied_N'] == float(SAMPLES)
+
+
+def test_a_loop_that_falls_silent_without_episode_end_is_recorded_incomplete(
+        setup, rig, tmp_path):
+    recorder, source, executor = rig
+    publish_episode(setup, source, executor, {})
+    executor.spin_until_future_complete(recorder.done, timeout_sec=WAIT)
+    assert recorder.done.done()
+    summary = json.loads((tmp_path / SUMMARY_FILE).read_text())
+    assert summary['reason'] == 'recorder_timeout' and summary['complete'] is False
+    assert summary['samples'] == SAMPLES and summary['lost'] == {}
+    assert summary['incomplete'].startswith('no episode_end: no loop message for ')
+
+
+def test_a_long_real_time_episode_end_has_the_size_of_a_short_one(setup):
+    # episode_end carries no per-arrival list: 5 times the arrivals, the same size within a
+    # few numbers' digits; the latencies come apart, and the recorder has every one.
+    sizes = {}
+    for samples in (100, 500):
+        short = setup.with_changes(duration=samples * setup.sample_period)
+        result = run_episode(short, mode='realtime', timeout=60.0,
+                             overrides={'plant': {'watchdog_timeout': 5.0}})
+        arrivals = np.count_nonzero(np.isfinite(result.applied_delay))
+        assert result.realtime['arrival_latencies_missing'] == 0
+        assert result.realtime['arrivals'] >= arrivals > samples // 2
+        sizes[samples] = len(json.dumps(result.realtime))
+    assert sizes[500] < sizes[100] + 200 and sizes[500] < 4000, sizes
