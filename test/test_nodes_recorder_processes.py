@@ -1,0 +1,179 @@
+"""The recorder as a process: stopped mid-bag, and under a flood of commands.
+
+- A recorder stopped with SIGINT or SIGTERM while it writes its bag leaves a whole bag (MCAP
+  footer, ``metadata.yaml``) or none, says which, writes what it has as incomplete and exits
+  with status 1.
+- A flood of valid and of invalid commands on ``actuator_command`` for 10 s during a real-time
+  episode: the recorder still writes its files, its summary says what was lost and dropped, and
+  the resident memory of every node stays within a bound (read from /proc).
+"""
+
+import json
+import os
+import pathlib
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+import yaml
+
+from conftest import require_rclpy
+
+require_rclpy()
+
+from delay_lqr_ros.core.config import default_config_path  # noqa: E402
+from delay_lqr_ros.nodes.recorder.bag import MCAP_MAGIC, METADATA_FILE  # noqa: E402
+from delay_lqr_ros.nodes.recorder.files import BAG_DIR, SUMMARY_FILE  # noqa: E402
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+NODES = ('recorder', 'delay', 'plant', 'controller')
+WAIT = 90.0
+"""Longest wait [s] for anything here: only there to stop a hang."""
+FLOOD_SECONDS = 10.0
+RSS_GROWTH_BOUND_KB = 150_000
+"""Most resident memory a node may gain while flooded [kB] (DDS histories are 1000 deep)."""
+
+FLOODER = r'''
+import sys, time
+import numpy as np
+import rclpy
+from rclpy.node import Node
+from delay_lqr_ros.nodes import topics, wire
+rclpy.init()
+node = Node('flooder')
+layout = wire.force_format(int(sys.argv[2]))
+pub = node.create_publisher(layout.msg_type, topics.ACTUATOR_COMMAND, topics.LOOP_QOS)
+valid = [layout.encode(k * 2_000_000 + 1, np.array([1e3])) for k in range(1000)]
+invalid = [layout.encode(k, np.array([float('nan')])) for k in range(1000)] + [b'\0' * 40]
+while pub.get_subscription_count() < 2:  # the delay node and the recorder
+    time.sleep(0.05)
+end = time.monotonic() + float(sys.argv[1])
+sent = 0
+while time.monotonic() < end:
+    for data in (valid[sent % 1000], invalid[sent % 1001]):
+        pub.publish(data)
+    sent += 1
+print('sent', 2 * sent, flush=True)
+node.destroy_node()
+rclpy.shutdown()
+'''
+
+
+def node_env(subprocess_env):
+    env = dict(subprocess_env)
+    env['PYTHONPATH'] = os.pathsep.join(filter(None, [str(ROOT), env.get('PYTHONPATH')]))
+    return env
+
+
+def start_nodes(env, params_file, out, overrides):
+    args = ['--ros-args', '--params-file', str(params_file), '-p', 'wait_for_recorder:=true',
+            '-p', f'recorder:output_dir:={out}'] + [
+        item for override in overrides for item in ('-p', override)]
+    return {name: subprocess.Popen([sys.executable, '-m', f'delay_lqr_ros.nodes.{name}'] + args,
+                                   env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                   text=True)
+            for name in NODES}
+
+
+def stop(processes):
+    """SIGINT every process still running; return their outputs (killing any that hangs)."""
+    for process in processes.values():
+        if process.poll() is None:
+            process.send_signal(signal.SIGINT)
+    logs = {}
+    for name, process in processes.items():
+        try:
+            logs[name] = process.communicate(timeout=30)[0]
+        except subprocess.TimeoutExpired:
+            process.kill()
+            logs[name] = process.communicate()[0] + '\n(killed)'
+    return logs
+
+
+def wait_for(condition, processes):
+    deadline = time.monotonic() + WAIT
+    while not condition() and time.monotonic() < deadline:
+        assert all(p.poll() is None for p in processes.values()), 'a node exited early'
+        time.sleep(0.1)
+    return condition()
+
+
+def rss_kb(pid):
+    for line in pathlib.Path(f'/proc/{pid}/status').read_text().splitlines():
+        if line.startswith('VmRSS:'):
+            return int(line.split()[1])
+    raise AssertionError(f'no VmRSS for process {pid}')
+
+
+@pytest.mark.parametrize('stop_signal', [signal.SIGINT, signal.SIGTERM])
+def test_a_recorder_stopped_mid_bag_leaves_a_whole_bag_or_none_and_fails(
+        stop_signal, tmp_path, subprocess_env):
+    out = tmp_path / 'out'
+    processes = start_nodes(node_env(subprocess_env), default_config_path(), out,
+                            ['plant:duration:=30.0'])
+    mcap = out / BAG_DIR / f'{BAG_DIR}.mcap'
+    try:
+        # The bag has had batches written: the recorder is in the middle of it.
+        assert wait_for(lambda: mcap.exists() and mcap.stat().st_size > 50_000, processes)
+        processes['recorder'].send_signal(stop_signal)
+        recorder_log = processes['recorder'].communicate(timeout=30)[0]
+    finally:
+        logs = stop(processes)
+    assert processes['recorder'].returncode == 1, recorder_log
+    bag = out / BAG_DIR
+    if bag.exists():
+        data = mcap.read_bytes()
+        assert data.startswith(MCAP_MAGIC) and data.endswith(MCAP_MAGIC), recorder_log
+        info = yaml.safe_load((bag / METADATA_FILE).read_text())['rosbag2_bagfile_information']
+        assert info['message_count'] > 0
+        assert f'wrote {out / SUMMARY_FILE}' in recorder_log and 'bag.mcap' in recorder_log
+    else:
+        assert 'the bag was removed' in recorder_log, recorder_log
+    summary = json.loads((out / SUMMARY_FILE).read_text())
+    assert summary['complete'] is False and summary['reason'] == 'interrupted', logs
+    assert 'the recorder was stopped before the episode ended' in recorder_log
+
+
+def test_a_flood_of_commands_for_10_s_and_the_recorder_still_writes_its_files(
+        setup, tmp_path, subprocess_env):
+    env = node_env(subprocess_env)
+    out = tmp_path / 'out'
+    duration = FLOOD_SECONDS + 2.0
+    processes = start_nodes(env, default_config_path(), out, [
+        'mode:=realtime', 'use_sim_time:=false', f'plant:duration:={duration}',
+        'plant:watchdog_timeout:=5.0'])
+    mcap = out / BAG_DIR / f'{BAG_DIR}.mcap'
+    flooder = None
+    try:
+        assert wait_for(mcap.exists, processes)
+        time.sleep(0.5)
+        before = {name: rss_kb(p.pid) for name, p in processes.items()}
+        flooder = subprocess.Popen(
+            [sys.executable, '-c', FLOODER, str(FLOOD_SECONDS), str(setup.building.r)],
+            env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        peak = dict(before)
+        while flooder.poll() is None:
+            for name, process in processes.items():
+                if process.poll() is None:
+                    peak[name] = max(peak[name], rss_kb(process.pid))
+            time.sleep(0.5)
+        flood_log = flooder.communicate()[0]
+        assert wait_for((out / SUMMARY_FILE).exists, {})
+        time.sleep(0.5)
+    finally:
+        if flooder is not None and flooder.poll() is None:
+            flooder.kill()
+            flooder.communicate()
+        logs = stop(processes)
+    assert 'sent' in flood_log, flood_log
+    growth = {name: peak[name] - before[name] for name in NODES}
+    assert all(kb < RSS_GROWTH_BOUND_KB for kb in growth.values()), (growth, logs)
+    summary = json.loads((out / SUMMARY_FILE).read_text())
+    # What was lost is said: the samples missing per topic (none or some) and, when any, why.
+    assert summary['complete'] == (not summary['lost']), summary
+    assert (summary['incomplete'] is None) == summary['complete']
+    # The invalid commands reached the recorder and were counted, not recorded.
+    assert summary['dropped']['recorder']['actuator_command'], (summary, flood_log, logs['recorder'][-3000:])
+    assert summary['samples'] > 0 and (out / BAG_DIR / METADATA_FILE).exists()
