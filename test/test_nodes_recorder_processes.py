@@ -35,7 +35,7 @@ FLOOD_SECONDS = 10.0
 RSS_GROWTH_BOUND_KB = 150_000
 """Most resident memory a node may gain while flooded [kB] (DDS histories are 1000 deep)."""
 
-FLOODER = r'''
+FLOODER = r"""
 import sys, time
 import numpy as np
 import rclpy
@@ -43,10 +43,11 @@ from rclpy.node import Node
 from delay_lqr_ros.nodes import topics, wire
 rclpy.init()
 node = Node('flooder')
-layout = wire.force_format(int(sys.argv[2]))
+r = int(sys.argv[2])
+layout = wire.force_format(r)
 pub = node.create_publisher(layout.msg_type, topics.ACTUATOR_COMMAND, topics.LOOP_QOS)
-valid = [layout.encode(k * 2_000_000 + 1, np.array([1e3])) for k in range(1000)]
-invalid = [layout.encode(k, np.array([float('nan')])) for k in range(1000)] + [b'\0' * 40]
+valid = [layout.encode(k * 2_000_000 + 1, np.full(r, 1e3)) for k in range(1000)]
+invalid = [layout.encode(k, np.full(r, np.nan)) for k in range(1000)] + [b'\0' * 40]
 while pub.get_subscription_count() < 2:  # the delay node and the recorder
     time.sleep(0.05)
 end = time.monotonic() + float(sys.argv[1])
@@ -58,7 +59,7 @@ while time.monotonic() < end:
 print('sent', 2 * sent, flush=True)
 node.destroy_node()
 rclpy.shutdown()
-'''
+"""
 
 
 def node_env(subprocess_env):
@@ -175,5 +176,5 @@ def test_a_flood_of_commands_for_10_s_and_the_recorder_still_writes_its_files(
     assert summary['complete'] == (not summary['lost']), summary
     assert (summary['incomplete'] is None) == summary['complete']
     # The invalid commands reached the recorder and were counted, not recorded.
-    assert summary['dropped']['recorder']['actuator_command'], (summary, flood_log, logs['recorder'][-3000:])
+    assert summary['dropped']['recorder']['actuator_command'], (summary, logs['recorder'][-3000:])
     assert summary['samples'] > 0 and (out / BAG_DIR / METADATA_FILE).exists()
