@@ -55,7 +55,7 @@ def rig(ros_context, setup, tmp_path, request):
 
 def publish_episode(setup, source, executor, lost):
     """Publish SAMPLES samples on every loop topic but those in ``lost`` ({topic: {k}})."""
-    n, r = setup.building.n, setup.building.r
+    n, r = setup.building.n, setup.building.n_actuators
     period_ns = round(setup.sample_period * 1e9)
     formats = {topics.STATE: (wire.state_format(n), 2 * n),
                topics.FLOOR_ACCELERATION: (wire.floor_acceleration_format(n), n),

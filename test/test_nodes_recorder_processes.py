@@ -152,7 +152,7 @@ def test_a_flood_of_commands_for_10_s_and_the_recorder_still_writes_its_files(
         time.sleep(0.5)
         before = {name: rss_kb(p.pid) for name, p in processes.items()}
         flooder = subprocess.Popen(
-            [sys.executable, '-c', FLOODER, str(FLOOD_SECONDS), str(setup.building.r)],
+            [sys.executable, '-c', FLOODER, str(FLOOD_SECONDS), str(setup.building.n_actuators)],
             env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         peak = dict(before)
         while flooder.poll() is None:
