@@ -14,7 +14,7 @@ pytestmark = pytest.mark.ros
 
 from delay_lqr_ros.core.simulation import peaks  # noqa: E402
 from delay_lqr_ros.nodes.recorder.files import write_files  # noqa: E402
-from delay_lqr_ros.nodes.recorder.log import EpisodeLog, RecordingError  # noqa: E402
+from delay_lqr_ros.nodes.recorder.log import EpisodeLog, LISTED_RUNS  # noqa: E402
 
 T_NS = 2_000_000
 
@@ -55,20 +55,45 @@ def test_histories_and_peaks():
     assert result.peaks()['force_N'] == 30.0
 
 
-def test_fewer_samples_than_announced_is_an_error():
-    with pytest.raises(RecordingError, match='expected 5 samples'):
-        filled_log(4, [0] * 4).result(samples=5)
+def test_fewer_samples_than_announced_are_gaps_of_nan_rows():
+    result = filled_log(4, [0] * 4).result(samples=5)
+    assert result.samples == 5 and not result.complete
+    assert result.gaps == {topic: [[4, 4]] for topic in (
+        'state', 'floor_acceleration', 'ground_acceleration', 'actuator_command')}
+    assert np.isnan(result.drift[4]).all() and np.isfinite(result.drift[:4]).all()
+    summary = result.summary()
+    assert summary['lost'] == dict.fromkeys(result.gaps, 1)
+    assert summary['incomplete'].startswith('state: 1 samples missing (4);')
+    # The peaks are those of the samples that arrived (filled_log's values at k = 3).
+    assert summary['drift_m'] == [3e-3, 3e-3] and summary['force_N'] == 30.0
 
 
-def test_a_gap_in_the_stamps_is_an_error():
+def test_a_lost_sample_is_a_gap_and_a_message_off_its_instant_is_ignored():
     log = filled_log(2, [0, 0])
-    log.add('state', 3 * T_NS, np.zeros(4))
-    for channel in ('accel', 'ground', 'command', 'applied'):
-        log.add(channel, 2 * T_NS, np.zeros(2) if channel == 'accel' else
-                0.0 if channel == 'ground' else np.zeros(1))
-    with pytest.raises(RecordingError, match='state: sample 2 expected at 4000000 ns, got '
-                       '6000000 ns'):
-        log.result()
+    log.add('state', 3 * T_NS, np.array([1.0, 2.0, 3.0, 4.0]))
+    log.add('state', 3 * T_NS + 1, np.full(4, 9.0))
+    for k in (2, 3):
+        log.add('accel', k * T_NS, np.zeros(2))
+        log.add('ground', k * T_NS, 0.0)
+        log.add('command', k * T_NS, np.zeros(1))
+    result = log.result(samples=4)
+    assert result.gaps == {'state': [[2, 2]]} and not result.complete
+    assert result.incomplete == 'state: 1 samples missing (2)'
+    assert np.isnan(result.drift[2]).all() and np.isnan(result.drift_velocity[2]).all()
+    np.testing.assert_array_equal(result.drift[3], [1.0, 2.0])
+    np.testing.assert_array_equal(result.accel[2], [0.0, 0.0])
+
+
+def test_runs_of_gaps_listed_in_a_summary_are_bounded():
+    log = filled_log(0, [])
+    every_other = range(0, 2 * LISTED_RUNS + 10, 2)
+    for k in every_other:
+        for channel, width in (('state', 4), ('accel', 2), ('ground', 1), ('command', 1)):
+            log.add(channel, k * T_NS, np.zeros(width))
+    summary = log.result(samples=2 * len(every_other)).summary()
+    assert summary['lost']['state'] == len(every_other)
+    assert summary['gaps']['state'] == [[k, k] for k in range(1, 2 * LISTED_RUNS, 2)]
+    assert summary['incomplete'].count('...') == 4
 
 
 def test_files(tmp_path):
@@ -80,7 +105,8 @@ def test_files(tmp_path):
                        'dropped': {}, 'error': None,
                        'commanded_force_N': float(np.max(np.abs(result.command))),
                        'applied_force_N': float(np.max(np.abs(result.applied))),
-                       'force_limit_N': 0.0}
+                       'force_limit_N': 0.0, 'clipped': {}, 'lost': {}, 'gaps': {},
+                       'complete': True, 'incomplete': None}
     # Under a force limit the applied peak is the clipped one; the commanded stays.
     peak = float(np.max(np.abs(result.applied)))
     limited = replace(result, force_limit=peak / 2).summary()
@@ -94,3 +120,12 @@ def test_files(tmp_path):
     table = np.array(rows[1:], dtype=float)
     np.testing.assert_array_equal(table[:, 1], result.drift[:, 0])
     np.testing.assert_array_equal(table[:, 9], result.applied[:, 0])
+
+
+def test_a_missing_sample_is_a_nan_row_of_the_csv(tmp_path):
+    result = filled_log(3, [0, T_NS, 2 * T_NS]).result(samples=4)
+    paths = write_files(tmp_path / 'out', result)
+    assert json.loads(paths[0].read_text())['complete'] is False
+    table = np.loadtxt(paths[1], delimiter=',', skiprows=1)
+    np.testing.assert_array_equal(table[:, 0], [0.0, 0.002, 0.004, 0.006])
+    assert np.isnan(table[3, 1:9]).all() and np.isfinite(table[:3]).all()
