@@ -39,6 +39,7 @@ FLOODER = r"""
 import sys, time
 import numpy as np
 import rclpy
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from delay_lqr_ros.nodes import topics, wire
 rclpy.init()
@@ -51,12 +52,15 @@ invalid = [layout.encode(k, np.full(r, np.nan)) for k in range(1000)] + [b'\0' *
 while pub.get_subscription_count() < 2:  # the delay node and the recorder
     time.sleep(0.05)
 end = time.monotonic() + float(sys.argv[1])
-sent = 0
+sent = refused = 0
 while time.monotonic() < end:
     for data in (valid[sent % 1000], invalid[sent % 1001]):
-        pub.publish(data)
+        try:
+            pub.publish(data)
+        except _rclpy.RCLError:  # a reliable writer whose readers lag: backpressure
+            refused += 1
     sent += 1
-print('sent', 2 * sent, flush=True)
+print('sent', 2 * sent - refused, 'refused by the writer', refused, flush=True)
 node.destroy_node()
 rclpy.shutdown()
 """
