@@ -406,8 +406,8 @@ def test_csv_missing_and_binary_files(tmp_path):
     with pytest.raises(GroundMotionError, match=r"binary.csv': expected UTF-8/ASCII text, got "
                        r'byte 0xff at offset 8'):
         read_csv(binary)
-    with pytest.raises(GroundMotionError, match=r'cannot read ground-motion file .*: Is a '
-                       r'directory'):
+    with pytest.raises(GroundMotionError, match=r"ground-motion file .*': expected a regular "
+                       r'file, got a directory'):
         read_csv(tmp_path)
 
 
@@ -450,7 +450,7 @@ AT2_ERRORS = [
     (HEAD + 'NPTS=5.5, DT=.01 SEC\n1 2 3 4 5\n', r"rec.AT2 line 4: expected 'NPTS=<int>"),
     (HEAD + 'NPTS=5, DT=abc SEC\n1 2 3 4 5\n', r"rec.AT2 line 4: expected 'NPTS=<int>"),
     (HEAD + 'NPTS=0, DT=.01 SEC\n', r'rec.AT2 line 4: expected NPTS >= 1, got 0'),
-    (HEAD + 'NPTS=2, DT=0.0 SEC\n1 2\n', r"rec.AT2 line 4: expected DT > 0 s, got '0.0'"),
+    (HEAD + 'NPTS=2, DT=0.0 SEC\n1 2\n', r"rec.AT2 line 4: DT: expected a time step in \[1e-05, 1\] s, got '0.0'"),
     (HEAD + 'NPTS= 100, DT= .01 SEC\n' + '1 ' * 98 + '\n',
      r'rec.AT2 line 4: NPTS=100 but the file has 98 values'),
     (HEAD + 'NPTS= 3, DT= .01 SEC\n1 2\n3 4\n', r'rec.AT2 line 4: NPTS=3 but the file has 4'),

@@ -17,14 +17,38 @@ import pathlib
 import numpy as np
 import yaml
 
+from .files import FileRefused, read_limited_text
 from .ground_motion import episode_samples, PAPER_RECORD
 from .lqr import weight_matrix
 from .model import ShearBuilding
 from .setup_check import check_setup
 
 
+MAX_CONFIG_BYTES = 2**20
+"""Largest parameters file [bytes] (1 MiB); a larger one is refused unread."""
+MAX_CONFIG_DEPTH = 32
+"""Deepest nesting of mappings and lists in a parameters file (the bundled one has 4)."""
+
+
 class ConfigError(ValueError):
     """A parameters file that cannot be read as a set-up."""
+
+
+class _Loader(yaml.SafeLoader):
+    """The safe loader, refusing documents nested deeper than MAX_CONFIG_DEPTH."""
+
+    _depth = 0
+
+    def compose_node(self, parent, index):
+        if self._depth >= MAX_CONFIG_DEPTH:
+            raise yaml.composer.ComposerError(
+                None, None, f'expected at most {MAX_CONFIG_DEPTH} nested levels (the limit)',
+                self.peek_event().start_mark)
+        self._depth += 1
+        try:
+            return super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
 
 
 def default_config_path() -> pathlib.Path:
@@ -112,14 +136,19 @@ def load_setup(path: str | os.PathLike | None = None) -> Setup:
     """
     path = pathlib.Path(path) if path is not None else default_config_path()
     try:
-        document = yaml.safe_load(path.read_text())
-    except OSError as exc:
-        raise ConfigError(f'{path}: cannot read the parameters file ({exc.strerror})') from exc
+        text = read_limited_text(path, MAX_CONFIG_BYTES)
+    except FileRefused as exc:
+        what = f'cannot read the parameters file ({exc})' if exc.unreadable else str(exc)
+        raise ConfigError(f'{path}: {what}') from None
+    try:
+        document = yaml.load(text, Loader=_Loader)
     except yaml.YAMLError as exc:
         mark = getattr(exc, 'problem_mark', None)
         where = f' at line {mark.line + 1}, column {mark.column + 1}' if mark else ''
         what = getattr(exc, 'problem', None) or ' '.join(str(exc).split())
         raise ConfigError(f'{path}: not valid YAML{where}: {what}') from exc
+    except ValueError as exc:  # e.g. an integer of more than 4300 digits
+        raise ConfigError(f'{path}: {exc}') from exc
     if not isinstance(document, dict):
         raise ConfigError(f'{path}: expected a ROS 2 parameters file (a mapping of node names)')
     params = dict(_parameters(document, '/**', path))

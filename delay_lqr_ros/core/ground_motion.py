@@ -31,6 +31,8 @@ import re
 
 import numpy as np
 
+from .files import FileRefused, read_limited_text
+
 STANDARD_GRAVITY = 9.80665
 """Standard acceleration of gravity g [m/s^2]."""
 
@@ -38,14 +40,14 @@ _DATA_PACKAGE = 'delay_lqr_ros'
 _DATA_DIR = 'data'
 _UNIT_FACTORS = {'g': STANDARD_GRAVITY, 'm/s2': 1.0, 'cm/s2': 0.01, 'gal': 0.01}
 _UNITS_HELP = "'g', 'm/s2' or 'cm/s2' (also 'm/s^2', 'cm/s^2', 'gal')"
-_NUMBER = re.compile(r'[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eEdD][+-]?[0-9]+)?')
+_NUMBER = re.compile(r'[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eEdD][+-]?[0-9]+)?')
 _NON_FINITE = ('nan', 'inf', 'infinity')
 _CSV_TIME_UNITS = ('s', 'sec', 'seconds')
 _CSV_STEP_RTOL = 1e-6
 _AT2_NPTS_DT = re.compile(
     r'\s*NPTS\s*=\s*([^,\s]+)\s*,\s*DT\s*=\s*([^,\s]+?)\s*(?:SEC)?\s*,?\s*', re.IGNORECASE)
 _AT2_OLD_NPTS_DT = re.compile(r'\s*(\S+)\s+(\S+)\s+NPTS\s*,\s*DT\b.*', re.IGNORECASE)
-_AT2_UNITS = re.compile(r'UNITS\s+OF\s+(.+?)\s*$', re.IGNORECASE)
+_AT2_UNITS = re.compile(r'UNITS\s+OF\s+(.+)', re.IGNORECASE)
 _AT2_NPTS_DT_HELP = "'NPTS=<int>, DT=<float> SEC' (or '<int> <float> NPTS, DT')"
 # Relative tolerance for "this time falls on a sample" (0.086 / 0.002 = 42.99999999999999).
 _GRID_RTOL = 1e-9
@@ -55,6 +57,14 @@ PAPER_RECORD = 'elcentro_1940_ns_caltech'
 """The bundled record of the paper's set-up (the Caltech-processed El Centro NS)."""
 MAX_EPISODE_SAMPLES = 1_000_000
 """Most samples N of one episode (2000 s at T = 2 ms): a longer one is refused, not attempted."""
+MAX_RECORD_BYTES = 8 * 2**20
+"""Largest record file [bytes] (8 MiB: about 300,000 samples of .AT2 or CSV, read in about a
+second); a larger one is refused unread."""
+MIN_RECORD_STEP = 1e-5
+"""Shortest time step dt of a record [s]."""
+MAX_RECORD_STEP = 1.0
+"""Longest time step dt of a record [s]."""
+_RECORD_STEP_HELP = f'a time step in [{MIN_RECORD_STEP:g}, {MAX_RECORD_STEP:g}] s'
 
 
 class GroundMotionError(ValueError):
@@ -88,6 +98,9 @@ class GroundMotion:
 
     def __post_init__(self):
         dt = _positive('GroundMotion dt [s]', self.dt)
+        if not MIN_RECORD_STEP <= dt <= MAX_RECORD_STEP:
+            raise GroundMotionError(f'GroundMotion dt [s]: expected {_RECORD_STEP_HELP}, '
+                                    f'got {dt!r}')
         acc = np.array(self.acceleration, dtype=float)
         if acc.ndim != 1 or acc.size == 0:
             raise GroundMotionError(
@@ -436,14 +449,10 @@ def _data_dir():
 
 def _read_text(path):
     try:
-        return path.read_text(encoding='utf-8-sig')
-    except OSError as exc:
-        raise GroundMotionError(
-            f"cannot read ground-motion file '{path}': {exc.strerror or exc}") from None
-    except UnicodeDecodeError as exc:
-        raise GroundMotionError(
-            f"ground-motion file '{path}': expected UTF-8/ASCII text, got byte "
-            f'0x{exc.object[exc.start]:02x} at offset {exc.start}') from None
+        return read_limited_text(path, MAX_RECORD_BYTES)
+    except FileRefused as exc:
+        prefix = 'cannot read ' if exc.unreadable else ''
+        raise GroundMotionError(f"{prefix}ground-motion file '{path}': {exc}") from None
 
 
 def _line_error(label, lineno, message):
@@ -456,10 +465,10 @@ def _number(token, what, label, lineno):
     if token.lstrip('+-').lower() in _NON_FINITE:
         raise _line_error(label, lineno, f'{what} {token!r}: expected a finite number')
     if not _NUMBER.fullmatch(token):
-        raise _line_error(label, lineno, f'{what} {token!r} is not a number')
+        raise _line_error(label, lineno, f'{what} {_shown(token)} is not a number')
     value = float(token.replace('d', 'e').replace('D', 'E'))
     if not math.isfinite(value):
-        raise _line_error(label, lineno, f'{what} {token!r}: expected a finite number '
+        raise _line_error(label, lineno, f'{what} {_shown(token)}: expected a finite number '
                           '(it overflows)')
     return value
 
@@ -512,7 +521,7 @@ def _parse_csv(text, label, factor, units, name, source):
             label, end, f'expected at least 2 data rows (time, acceleration) to define the '
             f'time step, got {len(times)}')
     dt = _csv_time_step(times, [lineno for lineno, _ in rows], label)
-    n_pad = round(times[0] / dt)
+    n_pad = round(min(times[0] / dt, len(values) + 1))
     if abs(times[0] - n_pad * dt) > _CSV_STEP_RTOL * dt or n_pad > len(values):
         raise _line_error(
             label, rows[0][0], f'first time {times[0]:g} s: expected 0 or a multiple of the '
@@ -533,24 +542,36 @@ def _csv_header_units(row, label, factor, units):
     """Check the header row's units against the caller's; return the factor to use."""
     lineno, line = row
     fields = [f.strip().strip('"\'') for f in _csv_fields(line, label, lineno)]
-    time_unit = re.search(r'\(([^)]*)\)', fields[0])
-    if time_unit and time_unit.group(1).strip().lower() not in _CSV_TIME_UNITS:
+    time_unit = _parenthesized(fields[0])
+    if time_unit is not None and time_unit.strip().lower() not in _CSV_TIME_UNITS:
         raise _line_error(
-            label, lineno, f'time column {fields[0]!r}: expected time in seconds, e.g. '
-            f"'time (s)', got units {time_unit.group(1)!r}")
-    named = re.search(r'\(([^)]*)\)', fields[1])
+            label, lineno, f'time column {_shown(fields[0])}: expected time in seconds, e.g. '
+            f"'time (s)', got units {_shown(time_unit)}")
+    named = _parenthesized(fields[1])
     if named is None:
         return factor
-    header_factor = _known_unit(named.group(1))
+    header_factor = _known_unit(named)
     if header_factor is None:
         raise _line_error(
-            label, lineno, f'acceleration column {fields[1]!r}: expected units {_UNITS_HELP}, '
-            f'got {named.group(1)!r}')
+            label, lineno, f'acceleration column {_shown(fields[1])}: expected units '
+            f'{_UNITS_HELP}, got {_shown(named)}')
     if factor is not None and factor != header_factor:
         raise _line_error(
-            label, lineno, f'header says acceleration in {named.group(1)!r} but units='
+            label, lineno, f'header says acceleration in {named!r} but units='
             f'{units!r} was given; expected them to agree (pass units=None to use the header)')
     return header_factor
+
+
+def _parenthesized(text):
+    """Return the text between the first '(' and the ')' after it, or None."""
+    start = text.find('(')
+    end = text.find(')', start + 1) if start >= 0 else -1
+    return text[start + 1:end] if end >= 0 else None
+
+
+def _shown(text, limit=60):
+    """Return repr(text), cut to about ``limit`` characters (a message stays short)."""
+    return repr(text) if len(text) <= limit else repr(text[:limit]) + '...'
 
 
 def _csv_time_step(times, linenos, label):
@@ -558,6 +579,10 @@ def _csv_time_step(times, linenos, label):
     if times[0] < 0.0:
         raise _line_error(label, linenos[0], f'first time {times[0]:g} s: expected >= 0')
     first_step = times[1] - times[0]
+    if first_step > 0.0 and not MIN_RECORD_STEP <= first_step <= MAX_RECORD_STEP:
+        raise _line_error(
+            label, linenos[1], f'time {times[1]:g} s: expected {_RECORD_STEP_HELP}, got a step '
+            f'of {first_step:g} s after {times[0]:g} s (line {linenos[0]})')
     for i in range(1, len(times)):
         step = times[i] - times[i - 1]
         if step <= 0.0:
@@ -576,29 +601,31 @@ def _at2_units(line, label):
     if 'ACCELERATION' not in line.upper():
         raise _line_error(
             label, 3, f"expected an acceleration time series ('ACCELERATION ... IN UNITS OF "
-            f"G'), got {line.strip()!r}")
-    match = _AT2_UNITS.search(line)
+            f"G'), got {_shown(line.strip())}")
+    match = _AT2_UNITS.search(' '.join(line.split()))
     if match is None:
-        raise _line_error(label, 3, f"expected 'IN UNITS OF <unit>', got {line.strip()!r}")
+        raise _line_error(label, 3, f"expected 'IN UNITS OF <unit>', got {_shown(line.strip())}")
     factor = _known_unit(match.group(1))
     if factor is None:
         raise _line_error(
-            label, 3, f'expected units {_UNITS_HELP} or CM/S/S, got {match.group(1)!r}')
+            label, 3, f'expected units {_UNITS_HELP} or CM/S/S, got {_shown(match.group(1))}')
     return factor
 
 
 def _at2_npts_dt(line, label):
-    """Parse line 4 (either PEER format) into (NPTS >= 1, DT > 0 [s])."""
+    """Parse line 4 (either PEER format) into (NPTS >= 1, DT [s])."""
+    # One blank between words keeps the patterns' backtracking linear in the line's length.
+    line = ' '.join(line.split())
     match = _AT2_NPTS_DT.fullmatch(line) or _AT2_OLD_NPTS_DT.fullmatch(line)
     npts_token, dt_token = match.groups() if match else ('', '')
-    if not (re.fullmatch('[0-9]+', npts_token) and _NUMBER.fullmatch(dt_token)):
-        raise _line_error(label, 4, f'expected {_AT2_NPTS_DT_HELP}, got {line.strip()!r}')
+    if not (re.fullmatch('[0-9]{1,18}', npts_token) and _NUMBER.fullmatch(dt_token)):
+        raise _line_error(label, 4, f'expected {_AT2_NPTS_DT_HELP}, got {_shown(line)}')
     npts = int(npts_token)
     dt = float(dt_token.replace('d', 'e').replace('D', 'E'))
     if npts < 1:
         raise _line_error(label, 4, f'expected NPTS >= 1, got {npts}')
-    if not (math.isfinite(dt) and dt > 0.0):
-        raise _line_error(label, 4, f'expected DT > 0 s, got {dt_token!r}')
+    if not MIN_RECORD_STEP <= dt <= MAX_RECORD_STEP:
+        raise _line_error(label, 4, f'DT: expected {_RECORD_STEP_HELP}, got {_shown(dt_token)}')
     return npts, dt
 
 

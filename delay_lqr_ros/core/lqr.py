@@ -121,8 +121,10 @@ def dlqr(f: np.ndarray, g: np.ndarray, Q: np.ndarray,
         with np.errstate(over='ignore', invalid='ignore'):
             s = solve_discrete_are(f, g, Q, R)
             k = np.linalg.solve(R + g.T @ s @ g, g.T @ s @ f)
-    except np.linalg.LinAlgError as exc:
-        raise WeightError(f'Q, R: no finite LQR solution for these weights ({exc})') from None
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        # scipy's ordqz raises ValueError for a pencil too ill-conditioned to reorder.
+        raise WeightError(f'Q, R: no finite LQR solution for these weights (the Riccati solver '
+                          f'failed: {exc})') from None
     if not (np.all(np.isfinite(k)) and np.all(np.isfinite(s))):
         raise WeightError('Q, R: no finite LQR solution for these weights (gain not finite)')
     return k, s

@@ -16,6 +16,11 @@ from dataclasses import dataclass
 import numpy as np
 
 
+MAX_STORIES = 50
+"""Most stories of a building, and most actuators: a design for 50 stories takes about 0.5 s,
+a margin about 1 s; a larger building is refused, not attempted."""
+
+
 class ModelError(ValueError):
     """A building description that cannot be used."""
 
@@ -51,6 +56,11 @@ class ShearBuilding:
     actuator_stories: tuple
 
     def __post_init__(self):
+        for name in ('masses', 'actuator_stories'):
+            count = np.size(getattr(self, name))
+            if count > MAX_STORIES:
+                raise ModelError(f'{name}: expected at most {MAX_STORIES} entries (the limit of '
+                                 f'stories and of actuators), got {count}')
         masses = _positive_vector('masses', self.masses)
         stiffnesses = _positive_vector('stiffnesses', self.stiffnesses)
         dampings = np.asarray(self.dampings, dtype=float)

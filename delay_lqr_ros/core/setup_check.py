@@ -19,7 +19,7 @@ import numpy as np
 from .discretization import NS_PER_S, seconds_to_ns
 from .ground_motion import episode_ground, episode_samples, load_record
 from .lqr import check_weights, Design, design_gain, METHODS
-from .model import ShearBuilding
+from .model import MAX_STORIES, ShearBuilding
 
 if TYPE_CHECKING:
     from .config import Setup
@@ -34,8 +34,6 @@ sample periods (2 s at T = 2 ms): a gain, margin or stability map for more is re
 than attempted."""
 MAX_PGA_G = 100.0
 """Largest peak ground acceleration [g]."""
-MAX_STORY = 1000
-"""Largest story number of an actuator."""
 
 
 class SetupError(ValueError):
@@ -171,7 +169,7 @@ def check_setup(setup: 'Setup', record_units: str | None = None, *, ground: bool
     if not isinstance(setup.building, ShearBuilding):
         raise SetupError(f'building: expected a ShearBuilding, got {setup.building!r}')
     for story in setup.building.actuator_stories:
-        check_bounds('actuator_stories', story, 1, MAX_STORY)
+        check_bounds('actuator_stories', story, 1, MAX_STORIES)
     period_ns = check_sample_period(setup.sample_period)
     period = setup.sample_period
     if setup.Q is not None or setup.R is not None:

@@ -5,10 +5,9 @@ from dataclasses import dataclass
 from .parameters import (
     DOUBLE, DOUBLE_ARRAY, FromSetup, INTEGER_ARRAY, ParameterError, READ_ONLY, Spec, STRING)
 from ..core.config import Setup
-from ..core.model import ShearBuilding
+from ..core.model import MAX_STORIES, ShearBuilding
 from ..core.setup_check import (
-    check_delays, check_setup, MAX_DELAY_PERIODS, MAX_SAMPLE_PERIOD, MAX_STORY,
-    MIN_SAMPLE_PERIOD)
+    check_delays, check_setup, MAX_DELAY_PERIODS, MAX_SAMPLE_PERIOD, MIN_SAMPLE_PERIOD)
 
 DEFAULT_MAX_DELAY = 1.0
 """Default longest delay [s] of the controller's design and of the delay node."""
@@ -33,7 +32,7 @@ COMMON_SPECS = (
          high=MAX_SAMPLE_PERIOD, constraints='a whole number of nanoseconds'),
     Spec('masses', DOUBLE_ARRAY, FromSetup(lambda s: list(s.building.masses)),
          'Floor masses [kg], floor 1 (lowest) first', READ_ONLY, low=0.0, low_open=True,
-         constraints='one per story'),
+         constraints=f'one per story, at most {MAX_STORIES} stories'),
     Spec('stiffnesses', DOUBLE_ARRAY, FromSetup(lambda s: list(s.building.stiffnesses)),
          'Story stiffnesses [N/m], story 1 first', READ_ONLY, low=0.0, low_open=True,
          constraints='one per story'),
@@ -42,7 +41,7 @@ COMMON_SPECS = (
          constraints='one per story'),
     Spec('actuator_stories', INTEGER_ARRAY,
          FromSetup(lambda s: list(s.building.actuator_stories)),
-         'Story (1-based) of each actuator', READ_ONLY, low=1, high=MAX_STORY,
+         'Story (1-based) of each actuator', READ_ONLY, low=1, high=MAX_STORIES,
          constraints='at most the number of stories'),
 )
 

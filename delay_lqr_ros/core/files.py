@@ -1,0 +1,79 @@
+"""Reading the text files a user names (records, parameters files), within limits.
+
+A FIFO would block the reader, a device such as ``/dev/zero`` would fill the memory and a
+directory cannot be read, so only a regular file (a symlink to one included) of at most a
+given size is read.  The kind and size are looked up with :func:`os.stat` before opening,
+and again on the open descriptor (opened non-blocking), so a file swapped in between is
+refused too.
+"""
+
+import os
+import stat
+
+_KINDS = ((stat.S_ISDIR, 'a directory'), (stat.S_ISFIFO, 'a FIFO (named pipe)'),
+          (stat.S_ISCHR, 'a character device'), (stat.S_ISBLK, 'a block device'),
+          (stat.S_ISSOCK, 'a socket'))
+
+
+class FileRefused(ValueError):
+    """A file that was not read; the message is the reason, without the file's name.
+
+    Attributes
+    ----------
+    unreadable : bool
+        True when the operating system refused it (missing, no permission).
+    """
+
+    def __init__(self, reason, unreadable=False):
+        super().__init__(reason)
+        self.unreadable = unreadable
+
+
+def _check(status, limit):
+    if not stat.S_ISREG(status.st_mode):
+        kind = next((name for test, name in _KINDS if test(status.st_mode)), 'another kind')
+        raise FileRefused(f'expected a regular file, got {kind}')
+    if status.st_size > limit:
+        raise FileRefused(f'expected at most {limit} bytes, got {status.st_size} bytes (the '
+                          'size limit)')
+
+
+def read_limited_text(path, limit):
+    """Return the text of a regular file of at most ``limit`` bytes.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+    limit : int
+        Largest size [bytes].
+
+    Returns
+    -------
+    str
+        Decoded as UTF-8 (a byte-order mark is dropped).
+
+    Raises
+    ------
+    FileRefused
+        For a file that is missing or unreadable, not a regular file, larger than ``limit``,
+        or not UTF-8 text.
+    """
+    try:
+        _check(os.stat(path), limit)
+        descriptor = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, 'O_CLOEXEC', 0))
+        with os.fdopen(descriptor, 'rb') as stream:
+            _check(os.fstat(stream.fileno()), limit)
+            data = stream.read(limit + 1)
+    except OSError as exc:
+        raise FileRefused(exc.strerror or str(exc), unreadable=True) from None
+    except FileRefused:
+        raise
+    except ValueError as exc:  # an embedded NUL in the path
+        raise FileRefused(str(exc), unreadable=True) from None
+    if len(data) > limit:
+        raise FileRefused(f'expected at most {limit} bytes, got more (it grew while read)')
+    try:
+        return data.decode('utf-8-sig')
+    except UnicodeDecodeError as exc:
+        raise FileRefused(f'expected UTF-8/ASCII text, got byte 0x{exc.object[exc.start]:02x} '
+                          f'at offset {exc.start}') from None
