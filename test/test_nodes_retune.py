@@ -263,5 +263,7 @@ def test_ground_motion_changes_only_before_the_start(setup):
         [outcome] = episode.plant.set_parameters([Parameter('pga_g', value=0.3)])
         assert not outcome.successful
         assert 'can only change before it starts' in outcome.reason
+        # The lock is checked first: a record refused for it is not even looked up.
         [outcome] = episode.plant.set_parameters([Parameter('record', value='nope')])
-        assert "unknown ground motion 'nope'" in outcome.reason
+        assert not outcome.successful
+        assert 'can only change before it starts' in outcome.reason

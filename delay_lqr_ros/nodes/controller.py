@@ -5,22 +5,32 @@ L_{l+1} U(k-1) (paper eq. 30) and publishes it on ``actuator_command``
 stamped with the sample time.  It knows only its design delay.
 
 A change of ``q``, ``r``, ``design_delay``, ``gain_method`` or ``enabled`` is
-validated and the new gain computed in the set-parameters callback (a failure
-refuses the change with the reason); the new gain is used from the next state
-sample on, with the history of the commands really issued.  ``enabled: false``
-commands zero force (the uncontrolled building), and those zeros are the
-history a later design starts from.
+validated in the set-parameters callback with the predictor design (milliseconds;
+a failure refuses the change with the reason); the new gain is used from the next
+state sample on, with the history of the commands really issued.  With
+``gain_method: dare`` the gain of a change is then computed by the augmented DARE
+in a separate process (seconds at long design delays; see :mod:`.background`)
+while the loop goes on with the gain in use, and switches at the first state
+sample after it is ready; a newer change supersedes it.  Should the augmented
+DARE fail where the predictor succeeded, the error is logged and the predictor's
+gain (the same gain) is used.  The first design, before the node spins, is made
+with ``gain_method`` itself.  ``enabled: false`` commands zero force (the
+uncontrolled building), and those zeros are the history a later design starts
+from.
 
 A state it cannot use (malformed, a repeated or earlier stamp) is dropped and
 counted (see :mod:`.faults`) and gets no command; a command that would not
 be finite is replaced by zero force.  It never publishes a non-finite force.
 """
 
+from dataclasses import replace
+
 import numpy as np
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from . import topics
+from .background import BackgroundDesign
 from .executor import spin_node
 from .faults import InputGuard
 from .messages import read_state
@@ -28,7 +38,7 @@ from .controller_params import check_controller, CONTROLLER_SPECS, DESIGN_PARAME
 from .parameters import ParameterSet
 from .wire import force_format, state_format
 from ..core.controller import ControlLawError, DelayCompensatedLaw
-from ..core.lqr import Design
+from ..core.lqr import Design, METHODS
 
 
 class ControllerNode(Node):
@@ -40,8 +50,9 @@ class ControllerNode(Node):
             JointState, topics.ACTUATOR_COMMAND, topics.LOOP_QOS)
         self._law = None
         self._pending = None
+        self._background = None
         self._guard = InputGuard(self.get_logger())
-        self._params = ParameterSet(self, CONTROLLER_SPECS, check_controller, self._configure)
+        self._params = ParameterSet(self, CONTROLLER_SPECS, self._check, self._configure)
         self._state_sub = self.create_subscription(
             JointState, topics.STATE, self._on_state, topics.LOOP_QOS, raw=True)
 
@@ -55,8 +66,39 @@ class ControllerNode(Node):
         """The lqr.Design in use; None while disabled."""
         return self._active.design if self._active.enabled else None
 
+    @property
+    def designing(self):
+        """True while an augmented-DARE design runs in the background."""
+        return self._background is not None
+
+    def destroy_node(self):
+        """Stop a background design, then destroy the node."""
+        self._stop_background()
+        super().destroy_node()
+
+    def _check(self, values):
+        """Check with gain_method when starting, else with the quick predictor design."""
+        return check_controller(values, None if self._law is None else METHODS[0])
+
+    def _stop_background(self):
+        if self._background is not None:
+            self._background[0].cancel()
+            self._background = None
+
     def _configure(self, config, changed):
         """Take a validated configuration: at once when starting, else at the next sample."""
+        if self._law is not None and changed & {*DESIGN_PARAMETERS, 'enabled'}:
+            self._stop_background()
+            self._pending = None
+            if config.enabled and config.designed_by != config.method:
+                design = config.design
+                self._background = (BackgroundDesign(
+                    config.common.building, config.common.sample_period, config.Q, config.R,
+                    design.delay, config.method), config)
+                self.get_logger().info(
+                    f'{config.method} design for {design.delay:g} s started in the background')
+            else:
+                self._pending = config
         if self._law is None:
             building = config.common.building
             self._n, self._r = building.n, building.n_actuators
@@ -67,8 +109,6 @@ class ControllerNode(Node):
             self._law = DelayCompensatedLaw(self._law_design(config), 2 * self._n, self._r,
                                             config.max_l)
             self._log_design('design')
-        elif changed & {*DESIGN_PARAMETERS, 'enabled'}:
-            self._pending = config
 
     def _law_design(self, config):
         return config.design if config.enabled else self._off
@@ -87,6 +127,8 @@ class ControllerNode(Node):
         if sample is None:
             return
         stamp, z = sample
+        if self._background is not None:
+            self._take_background()
         if self._pending is not None:
             self._active, self._pending = self._pending, None
             self._law.retune(self._law_design(self._active))
@@ -97,6 +139,23 @@ class ControllerNode(Node):
             self.get_logger().error(f'{error}: commanding zero force')
             u = np.zeros(self._r)
         self._command_pub.publish(self._command_wire.encode(stamp, u))
+
+
+    def _take_background(self):
+        """Make a finished background design pending (the predictor's if it failed)."""
+        job, config = self._background
+        outcome = job.outcome()
+        if outcome is None:
+            return
+        self._background = None
+        design, reason = outcome
+        if design is None:
+            self.get_logger().error(
+                f'{config.method} design for {config.design.delay:g} s failed ({reason}); '
+                'using the predictor gain, the same gain')
+        else:
+            config = replace(config, design=design, designed_by=config.method)
+        self._pending = config
 
 
 def main(args=None):

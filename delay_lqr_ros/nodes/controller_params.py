@@ -45,15 +45,35 @@ DESIGN_PARAMETERS = ('q', 'r', 'design_delay', 'gain_method')
 
 @dataclass(frozen=True)
 class ControllerConfig:
-    """What the controller runs with."""
+    """What the controller runs with.
+
+    Attributes
+    ----------
+    common : Common
+    design : lqr.Design
+        Designed with ``designed_by``.
+    max_l : int
+        Longest delay in whole periods (sizes the command history).
+    enabled : bool
+    Q, R : ndarray
+        The weights, shapes (2n, 2n) and (r, r).
+    method : str
+        ``gain_method``.
+    designed_by : str
+        The method ``design`` came from (``'predictor'`` for a quick check of a change).
+    """
 
     common: Common
     design: Design
     max_l: int
     enabled: bool
+    Q: np.ndarray = None
+    R: np.ndarray = None
+    method: str = METHODS[0]
+    designed_by: str = METHODS[0]
 
 
-def check_controller(values):
+def check_controller(values, method=None):
     """Validate the controller parameters and design the gain.
 
     The gain is designed again only when the building, T or one of
@@ -63,6 +83,10 @@ def check_controller(values):
     ----------
     values : dict
         Converted values of :data:`CONTROLLER_SPECS`.
+    method : {'predictor', 'dare'} or None
+        Design with this method instead of ``gain_method``: the controller checks a change
+        with the predictor (milliseconds; it refuses what admits no gain, like the DARE) and
+        computes an augmented-DARE gain apart (see :mod:`.background`).
 
     Returns
     -------
@@ -76,8 +100,10 @@ def check_controller(values):
     R = weight_matrix('r', values['r'], building.n_actuators)
     # On OpenBLAS's threads, a design leaves a worker spinning for about 0.1 s, on a core the
     # loop needs (a gain retuned mid-episode, or the episode that starts right after).
+    designed_by = method or values['gain_method']
     with blas_single_threaded():
-        common, checked = check_common(values, method=values['gain_method'], Q=Q, R=R,
+        common, checked = check_common(values, method=designed_by, Q=Q, R=R,
                                        design_delay=delay)
     max_l, _ = decompose_delay(values['max_design_delay'], common.sample_period)
-    return ControllerConfig(common, checked.design, max_l, values['enabled'])
+    return ControllerConfig(common, checked.design, max_l, values['enabled'], Q, R,
+                            values['gain_method'], designed_by)

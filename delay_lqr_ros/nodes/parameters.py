@@ -225,8 +225,8 @@ class ParameterSet:
     Three callbacks are registered before the parameters are declared.  The pre-set one
     turns an integer given for a double into a double.  The validator converts each value
     it owns and lets any other parameter (``use_sim_time``, QoS overrides, ...) through
-    untouched; once all are declared, every change is checked together with the current
-    values by ``check``, and a refusal puts back the described type rclpy's dynamic typing
+    untouched; once all are declared, a change of a locked parameter is refused before anything
+    else, and any other change is checked together with the current values by ``check``, and a refusal puts back the described type rclpy's dynamic typing
     had already changed.  The result is handed to ``apply`` after rclpy stored the values
     (the post-set callback), so a refused change never reaches the node.
 
@@ -309,17 +309,20 @@ class ParameterSet:
         return SetParametersResult(successful=False, reason=reason)
 
     def _on_set(self, parameters):
+        # Cheap first: each value's type and range, then the locks; only a change that passes
+        # both reaches ``check``, which may read a file or design a gain.
         try:
             proposed = self._owned(parameters)
-            if self._ready and proposed:
-                config = self._check({**self._values, **proposed})
-            else:
-                config = None
         except ValueError as error:
             return self._refuse(parameters, str(error))
         locked = [name for name in proposed if name in self._locked]
         if self._ready and locked:
             return self._refuse(parameters, self._locked[locked[0]])
+        try:
+            config = self._check({**self._values, **proposed}) if (
+                self._ready and proposed) else None
+        except ValueError as error:
+            return self._refuse(parameters, str(error))
         self._accepted = (proposed, config)
         return SetParametersResult(successful=True)
 
