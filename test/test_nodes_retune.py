@@ -204,8 +204,8 @@ REFUSED = [
     ('delay', 'delay', -0.001, 'delay out of range'),
     ('delay', 'delay', 1.5, 'delay: expected at most max_delay = 1 s, got 1.5 s'),
     ('delay', 'delay', True, 'delay: expected a number, got a bool'),
-    ('plant', 'record', 'kobe_1995', "unknown ground motion 'kobe_1995'"),
-    ('plant', 'record', '/nonexistent/record.AT2', 'cannot read ground-motion file'),
+    # A bad record is refused for the lock once the episode runs (test_nodes_checks_first.py),
+    # for what is wrong with it before (test_nodes_bad_records.py).
     ('plant', 'pga_g', 0, 'pga_g: expected a value > 0 g'),
     ('plant', 'force_limit', -5.0, 'force_limit out of range'),
     ('plant', 'sample_period', 0.001, 'read-only'),

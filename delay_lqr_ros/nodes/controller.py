@@ -140,7 +140,6 @@ class ControllerNode(Node):
             u = np.zeros(self._r)
         self._command_pub.publish(self._command_wire.encode(stamp, u))
 
-
     def _take_background(self):
         """Make a finished background design pending (the predictor's if it failed)."""
         job, config = self._background

@@ -225,9 +225,10 @@ class ParameterSet:
     Three callbacks are registered before the parameters are declared.  The pre-set one
     turns an integer given for a double into a double.  The validator converts each value
     it owns and lets any other parameter (``use_sim_time``, QoS overrides, ...) through
-    untouched; once all are declared, a change of a locked parameter is refused before anything
-    else, and any other change is checked together with the current values by ``check``, and a refusal puts back the described type rclpy's dynamic typing
-    had already changed.  The result is handed to ``apply`` after rclpy stored the values
+    untouched; once all are declared, a change of a locked parameter is refused before
+    anything else, any other change is checked together with the current values by
+    ``check``, and a refusal puts back the described type rclpy's dynamic typing had
+    already changed.  The result is handed to ``apply`` after rclpy stored the values
     (the post-set callback), so a refused change never reaches the node.
 
     Parameters
