@@ -6,7 +6,8 @@ from pathlib import Path
 from setuptools import find_packages, setup
 
 PACKAGE = 'delay_lqr_ros'
-ROS_WHEELS = ('rclpy', 'std-msgs', 'sensor-msgs', 'rosgraph-msgs', 'rmw-fastrtps-cpp')
+ROS_WHEELS = ('rclpy', 'std-msgs', 'sensor-msgs', 'rosgraph-msgs', 'diagnostic-msgs',
+              'rmw-fastrtps-cpp')
 
 
 def ros_wheels(distro):
