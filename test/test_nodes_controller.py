@@ -64,10 +64,10 @@ def test_command_is_the_gain_times_the_state_stamped_with_it(loop):
     np.testing.assert_allclose(u, -gain @ z, rtol=1e-12)
 
 
-def test_an_overflowing_command_is_replaced_by_zero_force(loop):
+def test_a_state_beyond_the_envelope_gets_no_command(loop):
     controller, exchange = loop
-    [(_, u)] = exchange(0, [1e303, -1e303, 1e303, 1e303, 1e303, 1e303])
-    assert np.all(np.isfinite(u)) and not np.any(u)
+    assert exchange(0, [1e303, -1e303, 1e303, 1e303, 1e303, 1e303], answers=1) == []
+    assert controller.dropped == {'state': {'implausible': 1}}
 
 
 def test_a_state_of_the_wrong_size_gets_no_command(loop):

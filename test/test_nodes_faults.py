@@ -31,7 +31,7 @@ from delay_lqr_ros.core.lqr import design_gain  # noqa: E402
 from delay_lqr_ros.core.simulation import simulate  # noqa: E402
 from delay_lqr_ros.harness import Episode, PeerTimeoutError, run_episode  # noqa: E402
 from delay_lqr_ros.nodes import topics  # noqa: E402
-from delay_lqr_ros.nodes.plant import lockstep as plant_lockstep  # noqa: E402
+from delay_lqr_ros.core.setup_check import MAX_DELAY_PERIODS  # noqa: E402
 from delay_lqr_ros.nodes.controller import ControllerNode  # noqa: E402
 from delay_lqr_ros.nodes.delay import DelayNode  # noqa: E402
 from delay_lqr_ros.nodes.executor import make_executor  # noqa: E402
@@ -136,13 +136,13 @@ def test_delay_node_never_reorders_forces_and_drops_what_it_cannot_use(ros_conte
     # A shorter delay: the next forces would act before the last one; they wait for it.
     [result] = delay.set_parameters([Parameter('delay', value=0.0)])
     assert result.successful, result.reason
-    second = [(4, 4.0), (7, 7.0), (6, -6.0), (9, 9.0), (10, 10.0)]
+    second = [(4, 4.0), (5, 5.0), (4, -4.0), (6, 6.0), (7, 7.0)]
     send(second)
     assert spin_until(executor, lambda: len(forwarded) == 8, settle=0.1)
 
     expected, last = [], None
     for k, value, lag in [(0, 0.0, 5), (1, 1.0, 5), (2, 2.0, 5), (3, 3.0, 5), (4, 4.0, 0),
-                          (7, 7.0, 0), (9, 9.0, 0), (10, 10.0, 0)]:
+                          (5, 5.0, 0), (6, 6.0, 0), (7, 7.0, 0)]:
         last = (k + lag) * T_NS if last is None else max((k + lag) * T_NS, last)
         expected.append((last, value))
     assert forwarded == expected
@@ -271,8 +271,7 @@ def test_cli_prints_a_peer_timeout_in_one_line(capsys, monkeypatch):
 
 def test_a_flood_of_forces_leaves_the_plant_queue_at_its_bound(ros_context, bench, capfd):
     executor, namespace, add = bench
-    limit = plant_lockstep.PENDING_LIMIT
-    samples = limit + 2000
+    samples = 3000
     plant = add(PlantNode(context=ros_context, namespace=namespace, parameter_overrides=[
         Parameter('duration', value=samples * T_NS / 1e9), Parameter('startup_delay', value=0.0),
         Parameter('peer_timeout', value=0.0)], cli_args=['--ros-args', '-r', '/clock:=clock']))
@@ -287,20 +286,23 @@ def test_a_flood_of_forces_leaves_the_plant_queue_at_its_bound(ros_context, benc
     [receive] = [s.callback for s in plant.subscriptions if s.topic_name.endswith('applied_force')]
     capfd.readouterr()
     flood = 100_000
-    far = 10**15  # every force acts long after the episode: each stays in the queue
     msg = force_message(0, np.array([1.0]))
+    window = (MAX_DELAY_PERIODS + 1) * T_NS
     start = time.monotonic()
     for i in range(flood):
-        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(far + i, 10**9)
+        # Half acting long after the episode (out of the plant's window), half as late as the
+        # window allows: those are held, at most as many as the window has samples.
+        stamp = 10**15 + i if i % 2 else plant.sample * T_NS + window
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp, 10**9)
         receive(serialize_message(msg))  # the plant's subscription takes messages serialized
-        assert plant.pending <= limit
+        assert plant.pending <= MAX_DELAY_PERIODS + 1
+        if plant.finished:
+            break
     elapsed = time.monotonic() - start
-    # The first `limit` forces answer samples 0 .. limit - 1; the rest find no room.
-    assert plant.pending == limit and plant.sample == limit and not plant.finished
-    assert plant.dropped == {'applied_force': {'queue_full': flood - limit}}
-    logged = [line for line in capfd.readouterr().err.splitlines() if 'held for later' in line]
+    assert plant.finished and plant.sample == samples
+    assert plant.dropped['applied_force']['stamp_out_of_window'] == samples - 1
+    logged = [line for line in capfd.readouterr().err.splitlines() if 'outside [' in line]
     assert 1 <= len(logged) <= 2 + elapsed / THROTTLE
-    assert all('queue_full' in line for line in logged)
 
 
 class Listener(Node):
@@ -336,8 +338,10 @@ class Listener(Node):
 
 def test_a_diverging_loop_is_stopped_reported_unstable_and_publishes_finite_values(setup):
     # A no-delay design with 6 ms of actual delay is unstable (paper's Figure 3).
+    # An actuator of no practical capacity: the default max_force would saturate it, bounded.
     setup = setup.with_changes(design_delay=0.0, delay=0.006)
-    with Episode(setup) as episode:
+    unlimited = {node: {'max_force': 1e12} for node in ('controller', 'delay', 'plant')}
+    with Episode(setup, overrides=unlimited) as episode:
         listener = episode.add_node(Listener(episode))
         result = episode.run()
         spin = episode.executor.spin_once

@@ -31,6 +31,9 @@ from delay_lqr_ros.nodes.recorder import node as recorder_module  # noqa: E402
 from delay_lqr_ros.nodes.recorder.files import HISTORIES_FILE, SUMMARY_FILE  # noqa: E402
 
 RTOL = 1e-9
+UNLIMITED = {node: {'max_force': 1e12} for node in ('controller', 'delay', 'plant')}
+"""An actuator of no practical capacity: what the core simulation (which has none) models,
+for the unstable runs whose commands grow far beyond the default max_force."""
 HISTORIES = ('drift', 'drift_velocity', 'accel', 'command', 'applied', 'ground')
 
 
@@ -82,7 +85,7 @@ def assert_same_run(result, ref, histories=HISTORIES):
 ])
 def test_episode_equals_core_simulation(setup, control, design_delay, delay):
     setup = setup.with_changes(design_delay=design_delay, delay=delay)
-    result = run_episode(setup, control=control)
+    result = run_episode(setup, control=control, overrides=UNLIMITED)
     ref = reference(setup, control)
     assert_same_run(result, ref)
     assert result.samples == ref.time.size
@@ -99,7 +102,7 @@ def test_episode_equals_core_simulation(setup, control, design_delay, delay):
 
 
 def test_no_delay_design_is_unstable_at_6_ms_and_diverges(setup):
-    result = run_episode(setup, design_delay=0.0, delay=0.006)
+    result = run_episode(setup, design_delay=0.0, delay=0.006, overrides=UNLIMITED)
     assert not result.stable and result.reason == 'diverged'
     assert result.spectral_radius > 1.0
     assert np.max(np.abs(result.drift[-1])) > 0.1

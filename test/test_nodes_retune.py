@@ -25,6 +25,7 @@ from sensor_msgs.msg import JointState  # noqa: E402
 
 from delay_lqr_ros.core.config import load_setup  # noqa: E402
 from delay_lqr_ros.core.controller import DelayCompensatedLaw  # noqa: E402
+from delay_lqr_ros.nodes.common_params import DEFAULT_MAX_FORCE  # noqa: E402
 from delay_lqr_ros.core.discretization import SampleIntegrator, seconds_to_ns  # noqa: E402
 from delay_lqr_ros.core.ground_motion import episode_ground  # noqa: E402
 from delay_lqr_ros.core.lqr import Design, design_gain  # noqa: E402
@@ -64,7 +65,7 @@ def closed_loop(setup, designs, stamps):
     ground = episode_ground(setup.record, setup.pga_g, setup.duration, period)
     n, r = building.n, building.n_actuators
     integrator = SampleIntegrator(*building.state_space(), period)
-    law = DelayCompensatedLaw(designs[0], 2 * n, r, CAPACITY)
+    law = DelayCompensatedLaw(designs[0], 2 * n, r, CAPACITY, DEFAULT_MAX_FORCE)
     z = np.zeros(2 * n)
     commands, drifts = [], []
     for k in range(len(stamps)):

@@ -27,11 +27,22 @@ class DelayCompensatedLaw:
     max_l : int, optional
         Whole periods l of the longest design delay you will retune to: the
         number of past commands kept (at least ``design.l``).
+    max_force : float, optional
+        Actuator capacity [N]: each command is clipped to +-max_force before it
+        is issued and kept in the history; 0 (the default) means none.
+
+    Attributes
+    ----------
+    clipped : int
+        Commands clipped to ``max_force`` so far.
     """
 
-    def __init__(self, design: Design, n_state: int, n_actuators: int, max_l: int = 0):
+    def __init__(self, design: Design, n_state: int, n_actuators: int, max_l: int = 0,
+                 max_force: float = 0.0):
         self._n_state = n_state
         self._n_actuators = n_actuators
+        self._max_force = float(max_force)
+        self.clipped = 0
         self._max_l = max(max_l, design.l)
         # The issued commands, oldest first, the last `max_l` of them in
         # _issued[_end - max_l:_end], so that the last l are one contiguous slice.  Each
@@ -97,12 +108,31 @@ class DelayCompensatedLaw:
         l, end = self._l, self._end
         if l:
             u += self._minus_history_gain.dot(self._issued[end - l:end].ravel())
-        if not all_finite(u.tolist()):
+        values = u.tolist()
+        if not all_finite(values):
             raise ControlLawError(f'command is not finite: {u}')
+        limit = self._max_force
+        if limit and max(map(abs, values)) > limit:
+            u = np.clip(u, -limit, limit)
+            self.clipped += 1
+        self._keep(u)
+        return u
+
+    def record(self, u) -> None:
+        """Keep ``u`` (shape (r,), [N]) as the command issued now, without computing one.
+
+        For a command the caller decided itself (e.g. zero force while the
+        history fills); it is clipped to ``max_force`` as a computed one is.
+        """
+        if self._max_force:
+            u = np.clip(u, -self._max_force, self._max_force)
+        self._keep(u)
+
+    def _keep(self, u):
+        end = self._end
         if self._max_l:
             if end == len(self._issued):
                 self._issued[:self._max_l] = self._issued[self._max_l:]
                 end = self._max_l
             self._issued[end] = u
             self._end = end + 1
-        return u

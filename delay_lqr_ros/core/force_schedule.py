@@ -59,6 +59,23 @@ class ForceQueue:
         self._newest = release_ns
         self._pending.append((release_ns, force))
 
+    def insert(self, release_ns: int, force) -> None:
+        """Queue ``force`` [N] at its place in release order, wherever ``release_ns`` falls.
+
+        For forces that may come out of order (a stray message between the forces of a
+        loop): it acts from its release until the next force released after it.  A
+        force released at the instant of one queued goes after it.  It must not be
+        released before the forces already taken (the caller's stale check).
+        """
+        pending = self._pending
+        if self._newest is None or release_ns >= self._newest:
+            self.push(release_ns, force)
+            return
+        at = len(pending)
+        while at and pending[at - 1][0] > release_ns:
+            at -= 1
+        pending.insert(at, (release_ns, force))
+
     def begin(self, start_ns: int):
         """Take the forces released by ``start_ns`` [ns]; return the force acting from it."""
         pending = self._pending

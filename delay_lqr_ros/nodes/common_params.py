@@ -46,6 +46,17 @@ COMMON_SPECS = (
          constraints='at most the number of stories'),
 )
 
+DEFAULT_MAX_FORCE = 50e3
+"""Default actuator capacity [N]: 10 times the paper's peak command (about 5 kN over its
+delays), so it never clips the paper's runs but bounds what a fault can command."""
+
+MAX_FORCE_SPEC = Spec(
+    'max_force', DOUBLE, DEFAULT_MAX_FORCE, 'Actuator capacity [N]: the controller never '
+    'commands more, the delay node and the plant clip (and count) any force beyond it',
+    READ_ONLY, low=0.0, high=1e12, low_open=True, unit='N')
+"""The actuator's capacity, the same parameter in the controller, delay node and plant
+(the plant's ``force_limit`` is the experiment's saturation, 0 = none, within it)."""
+
 MODE_SPEC = Spec(
     'mode', STRING, LOCKSTEP, "Time base: 'lockstep' (the plant owns the clock, sim time) or "
     "'realtime' (wall clock at 1/T, stamps in ROS time = system time); the same for plant, "

@@ -11,9 +11,22 @@ sample on, with the history of the commands really issued.  ``enabled: false``
 commands zero force (the uncontrolled building), and those zeros are the
 history a later design starts from.
 
-A state it cannot use (malformed, a repeated or earlier stamp) is dropped and
-counted (see :mod:`.faults`) and gets no command; a command that would not
-be finite is replaced by zero force.  It never publishes a non-finite force.
+A state it cannot use (undecodable, malformed, outside the envelope
+``max_drift`` / ``max_drift_velocity``, stamped more than one period from the
+last one, repeated or earlier) is dropped and counted (see :mod:`.faults`) and
+gets no command; a command that would not be finite is replaced by zero
+force.  Every command is clipped to the actuator capacity ``max_force``
+before it is published and kept in the history (counted as ``clipped``).  It
+never publishes a non-finite force or one beyond ``max_force``.
+
+Bumpless start: a controller whose first state is not the building at rest
+(Z != 0: it joins a running episode, e.g. restarted after a crash) does not
+know the commands in flight, which its predictor needs.  It commands zero
+force for the first l = ceil(design_delay / T) states, the commands its
+history then holds are those really in flight, and the law takes over from
+there (the building is uncontrolled for design_delay seconds, as with
+``enabled: false``).  A first state at rest (an episode's start) is answered
+by the law at once.
 """
 
 import numpy as np
@@ -40,6 +53,9 @@ class ControllerNode(Node):
             JointState, topics.ACTUATOR_COMMAND, topics.LOOP_QOS)
         self._law = None
         self._pending = None
+        self._started = False
+        self._hold = 0
+        """States still to answer with zero force before the law takes over (bumpless start)."""
         self._guard = InputGuard(self.get_logger())
         self._params = ParameterSet(self, CONTROLLER_SPECS, check_controller, self._configure)
         self._state_sub = self.create_subscription(
@@ -49,6 +65,11 @@ class ControllerNode(Node):
     def dropped(self):
         """States dropped so far, ``{'state': {reason: count}}``."""
         return self._guard.dropped
+
+    @property
+    def clipped(self):
+        """Commands clipped to ``max_force`` so far, ``{'actuator_command': count}``."""
+        return {topics.ACTUATOR_COMMAND: self._law.clipped} if self._law.clipped else {}
 
     @property
     def design(self):
@@ -65,10 +86,25 @@ class ControllerNode(Node):
             self._off = Design(delay=0.0, l=0, mbar=0.0, gain=np.zeros((self._r, 2 * self._n)))
             self._active = config
             self._law = DelayCompensatedLaw(self._law_design(config), 2 * self._n, self._r,
-                                            config.max_l)
+                                            config.max_l, config.max_force)
+            self._step = config.common.period_ns
+            self._check_state = self._envelope(config.max_drift, config.max_drift_velocity)
             self._log_design('design')
         elif changed & {*DESIGN_PARAMETERS, 'enabled'}:
             self._pending = config
+
+    def _envelope(self, max_drift, max_velocity):
+        """Return the check of a state against the envelope (see faults.InputGuard.read)."""
+        n = self._n
+
+        def check(z):
+            drift, velocity = max(map(abs, z[:n])), max(map(abs, z[n:]))
+            if drift > max_drift or velocity > max_velocity:
+                return (f'drift {drift:g} m or drift velocity {velocity:g} m/s beyond the '
+                        f'envelope (max_drift {max_drift:g} m, max_drift_velocity '
+                        f'{max_velocity:g} m/s)')
+            return None
+        return check
 
     def _law_design(self, config):
         return config.design if config.enabled else self._off
@@ -83,7 +119,8 @@ class ControllerNode(Node):
             f'L1 = {np.array2string(design.gain[:, :2 * self._n], precision=5)}')
 
     def _on_state(self, msg):
-        sample = self._guard.read(topics.STATE, self._read_state, msg)
+        sample = self._guard.read(topics.STATE, self._read_state, msg, step=self._step,
+                                  check=self._check_state)
         if sample is None:
             return
         stamp, z = sample
@@ -91,11 +128,24 @@ class ControllerNode(Node):
             self._active, self._pending = self._pending, None
             self._law.retune(self._law_design(self._active))
             self._log_design(f'from {stamp} ns')
-        try:
-            u = self._law.command(z)
-        except ControlLawError as error:
-            self.get_logger().error(f'{error}: commanding zero force')
+        if not self._started:
+            self._started = True
+            if any(z):
+                self._hold = self._law.design.l
+                self.get_logger().warning(
+                    f'first state (stamp {stamp} ns) not at rest: joining a running episode; '
+                    f'zero force for {self._hold} samples while the history fills (bumpless '
+                    'start)')
+        if self._hold:
+            self._hold -= 1
             u = np.zeros(self._r)
+            self._law.record(u)
+        else:
+            try:
+                u = self._law.command(z)
+            except ControlLawError as error:
+                self.get_logger().error(f'{error}: commanding zero force')
+                u = np.zeros(self._r)
         self._command_pub.publish(self._command_wire.encode(stamp, u))
 
 

@@ -1,16 +1,19 @@
 """Parameters of the controller: specs, configuration and check."""
 
 from dataclasses import dataclass
+from math import pi
 
 import numpy as np
 
 from .common_params import (
-    building_of, check_common, check_longest, Common, COMMON_SPECS, longest_delay, LONGEST_NOTE)
+    building_of, check_common, check_longest, Common, COMMON_SPECS, longest_delay, LONGEST_NOTE,
+    MAX_FORCE_SPEC)
 from .parameters import BOOL, DOUBLE, DOUBLE_ARRAY, FromSetup, READ_ONLY, Spec, STRING
 from ..core.blas import blas_single_threaded
 from ..core.discretization import decompose_delay
 from ..core.lqr import Design, METHODS, weight_matrix
 from ..core.setup_check import MAX_DELAY_PERIODS
+from ..core.simulation import DIVERGENCE_DRIFT
 
 
 def flat_weight(matrix):
@@ -38,6 +41,16 @@ CONTROLLER_SPECS = COMMON_SPECS + (
     Spec('gain_method', STRING, METHODS[0], "How the gain is computed: 'predictor' (fast) or "
          "'dare' (augmented Riccati equation); both give the same gain", choices=METHODS),
     Spec('enabled', BOOL, True, 'false: command zero force (the uncontrolled building)'),
+    MAX_FORCE_SPEC,
+    Spec('max_drift', DOUBLE, DIVERGENCE_DRIFT, 'State envelope: a state with an interstory '
+         "drift beyond it [m] is dropped ('implausible'); the default is the drift at which "
+         'the plant stops a diverging run', low=0.0, high=1e6, low_open=True, unit='m'),
+    Spec('max_drift_velocity', DOUBLE,
+         FromSetup(lambda s: pi * DIVERGENCE_DRIFT / s.sample_period,
+                   'pi x 1 m / sample_period of the set-up'),
+         'State envelope: a state with a drift velocity beyond it [m/s] is dropped '
+         "('implausible'); the default is the velocity of a 1 m drift oscillating at the "
+         'Nyquist frequency', low=0.0, high=1e9, low_open=True, unit='m/s'),
 )
 DESIGN_PARAMETERS = ('q', 'r', 'design_delay', 'gain_method')
 """What the gain depends on besides the building and T."""
@@ -51,6 +64,9 @@ class ControllerConfig:
     design: Design
     max_l: int
     enabled: bool
+    max_force: float
+    max_drift: float
+    max_drift_velocity: float
 
 
 def check_controller(values):
@@ -80,4 +96,6 @@ def check_controller(values):
         common, checked = check_common(values, method=values['gain_method'], Q=Q, R=R,
                                        design_delay=delay)
     max_l, _ = decompose_delay(values['max_design_delay'], common.sample_period)
-    return ControllerConfig(common, checked.design, max_l, values['enabled'])
+    return ControllerConfig(common, checked.design, max_l, values['enabled'],
+                            values['max_force'], values['max_drift'],
+                            values['max_drift_velocity'])

@@ -12,9 +12,14 @@ Lockstep sim time: the force is forwarded at once; the plant switches to it at
 the instant its stamp says.  A change of ``delay`` applies to the commands
 received from then on.
 
-A command it cannot use (malformed, a repeated or earlier stamp; see
-:mod:`.faults`) is dropped and counted, so the forces it forwards are stamped
-in order and finite.
+A command it cannot use (undecodable, malformed, a repeated or earlier
+stamp, a stamp out of window; see :mod:`.faults`) is dropped and counted, so
+the forces it forwards are stamped in order and finite.  The window: in
+lockstep within one period of the last command's stamp (commands follow the
+states, one period apart), in real time within [now - 10 s, now + T] of its
+clock.  A force beyond the actuator capacity ``max_force`` is clipped to it
+and forwarded (counted as ``clipped``): a dropped command would stall a
+lockstep loop, a clipped one acts as a saturated actuator would.
 
 Real-time mode (``mode: realtime``): the node holds each command until kT +
 lambda of ROS time (the system clock), on a timer re-armed for the next
@@ -30,7 +35,7 @@ from sensor_msgs.msg import JointState
 
 from . import topics
 from .executor import spin_node
-from .faults import InputGuard
+from .faults import InputGuard, realtime_window
 from .messages import read_force
 from .common_params import REALTIME
 from .delay_params import check_delay, DELAY_SPECS
@@ -64,15 +69,22 @@ class DelayNode(Node):
         wire = force_format(r)
         self._restamp = wire.restamp
         read = wire.reader(lambda msg: read_force(msg, r, topics.ACTUATOR_COMMAND))
+        limit = self._config.max_force
 
         def read_forwarded(data):
-            """Return (stamp, the command's bytes in the loop's layout) of a command."""
-            stamp = wire.checked_stamp(data)
-            if stamp is not None:
-                return stamp, data
+            """Return (stamp, (the command's bytes in the loop's layout, its forces))."""
             stamp, force = read(data)
-            return stamp, wire.encode(stamp, force)
-        self._read = read_forwarded
+            if max(map(abs, force)) <= limit:
+                return stamp, (data if wire.checked_stamp(data) is not None
+                               else wire.encode(stamp, force), None)
+            return stamp, (None, force)
+
+        def clipped(stamp, force):
+            """Return the command's bytes with its forces clipped to max_force; count it."""
+            self._guard.clip(topics.ACTUATOR_COMMAND, f'{topics.ACTUATOR_COMMAND}: force '
+                             f'{max(map(abs, force)):g} N beyond max_force = {limit:g} N')
+            return wire.encode(stamp, [min(max(f, -limit), limit) for f in force])
+        self._read, self._clipped = read_forwarded, clipped
         self._command_sub = self.create_subscription(
             JointState, topics.ACTUATOR_COMMAND, self._on_command, topics.LOOP_QOS, raw=True)
 
@@ -91,11 +103,25 @@ class DelayNode(Node):
         """Commands dropped so far, ``{'actuator_command': {reason: count}}`` (see .faults)."""
         return self._guard.dropped
 
+    @property
+    def clipped(self):
+        """Commands clipped to ``max_force`` so far, ``{'actuator_command': count}``."""
+        return self._guard.clipped
+
     def _on_command(self, data):
-        command = self._guard.read(topics.ACTUATOR_COMMAND, self._read, data)
+        if self._queue is not None:
+            command = self._guard.read(
+                topics.ACTUATOR_COMMAND, self._read, data,
+                window=realtime_window(self._wall.now().nanoseconds,
+                                       self._config.common.period_ns))
+        else:
+            command = self._guard.read(topics.ACTUATOR_COMMAND, self._read, data,
+                                       step=self._config.common.period_ns)
         if command is None:
             return
-        stamp, forwarded = command
+        stamp, (forwarded, beyond) = command
+        if forwarded is None:
+            forwarded = self._clipped(stamp, beyond)
         if self._queue is not None:
             self._hold(stamp, forwarded)
             return

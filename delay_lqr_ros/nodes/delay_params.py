@@ -3,7 +3,8 @@
 from dataclasses import dataclass
 
 from .common_params import (
-    check_common, check_longest, Common, COMMON_SPECS, longest_delay, LONGEST_NOTE, MODE_SPEC)
+    check_common, check_longest, Common, COMMON_SPECS, longest_delay, LONGEST_NOTE,
+    MAX_FORCE_SPEC, MODE_SPEC)
 from .parameters import DOUBLE, FromSetup, READ_ONLY, Spec
 from .schedule import RELEASE_MARGIN
 from ..core.discretization import decompose_delay, seconds_to_ns
@@ -17,6 +18,7 @@ DELAY_SPECS = COMMON_SPECS + (MODE_SPEC,) + (
                                         LONGEST_NOTE.format('delay')),
          'Longest delay [s] the node accepts (sizes its queue)', READ_ONLY, low=0.0,
          constraints=f'<= {MAX_DELAY_PERIODS} sample periods'),
+    MAX_FORCE_SPEC,
 )
 
 
@@ -29,6 +31,7 @@ class DelayConfig:
     delay_ns: int
     mode: str
     capacity: int
+    max_force: float
 
 
 def check_delay(values):
@@ -46,4 +49,5 @@ def check_delay(values):
     delay = check_longest(values, 'delay', 'max_delay')
     common, _ = check_common(values, delay=delay)
     capacity = decompose_delay(values['max_delay'], common.sample_period)[0] + RELEASE_MARGIN
-    return DelayConfig(common, delay, seconds_to_ns(delay), values['mode'], capacity)
+    return DelayConfig(common, delay, seconds_to_ns(delay), values['mode'], capacity,
+                       values['max_force'])

@@ -8,17 +8,21 @@ issued later act from (k+1)T on at the earliest, so it then knows every force
 acting on [kT, (k+1)T): it publishes the floor accelerations at kT+ (with the
 force acting from kT), integrates to Z(k+1), switching force at the instants
 the stamps say (:class:`delay_lqr_ros.core.force_schedule.ForceQueue`), and goes on with
-k + 1.  A force stamped before the previous one or before the sample it would
-answer, or beyond :data:`PENDING_LIMIT` forces held, is dropped and counted.
+k + 1.  A force stamped before the sample it would answer (``'stale'``), more than
+the longest delay (:data:`~delay_lqr_ros.core.setup_check.MAX_DELAY_PERIODS` periods)
+after it (``'stamp_out_of_window'``), or beyond :data:`PENDING_LIMIT` forces held, is
+dropped and counted.  A force within the window but out of order (a stray message
+between the loop's forces) takes its place in release order: it acts until the next
+force released after it, at most one period, and never holds up the later ones.
 """
 
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 from .. import topics
-from ..faults import MONOTONIC
 from .stepper import Stepper
 from ...core.discretization import NS_PER_S, seconds_to_ns
 from ...core.force_schedule import ForceQueue
+from ...core.setup_check import MAX_DELAY_PERIODS
 
 PENDING_LIMIT = 10_000
 """Most forces the lockstep plant holds for later samples (at T = 2 ms, delays up to 20 s);
@@ -60,11 +64,12 @@ class LockstepStepper(Stepper):
             guard.drop(topic, 'queue_full', f'{topic}: {PENDING_LIMIT} forces are held '
                                             'for later samples already')
             return
-        force = guard.read(topic, self._read_force, msg, MONOTONIC,
-                           earliest=self.k * self._period_ns)
+        start = self.k * self._period_ns
+        force = guard.read(topic, self._read_force, msg, None, earliest=start,
+                           window=(None, start + (MAX_DELAY_PERIODS + 1) * self._period_ns))
         if force is None:
             return
-        self._forces.push(*force)
+        self._forces.insert(force[0], self._capped(force[1]))
         self._received += 1
         if self._received > self.k:
             self._advance()

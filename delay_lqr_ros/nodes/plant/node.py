@@ -213,6 +213,9 @@ class PlantNode(Node):
         summary = {'samples': stepper.k, 'reason': reason,
                    'saturated_samples': stepper.saturated,
                    'force_limit': self._config.force_limit, 'dropped': self.dropped,
+                   'clipped': self._guard.clipped, 'max_force_N': self._config.max_force,
+                   'peak_received_force_N': stepper.peak_received,
+                   'peak_applied_force_N': stepper.peak_applied,
                    'error': self.error, **stepper.finish()}
         if self._peer_timer is not None:
             self._stop_timer(self._peer_timer)
@@ -220,7 +223,7 @@ class PlantNode(Node):
         self._end_pub.publish(String(data=json.dumps(summary)))
         log = self.get_logger().info if reason == 'completed' else self.get_logger().error
         log(f'episode {reason} after {stepper.k} samples' + (
-            f': {self.error}' if self.error else ''))
+            f': {self.error}' if self.error else '') + f'; applied_force {self._guard.totals()}')
         self.done.set_result(summary)
 
 

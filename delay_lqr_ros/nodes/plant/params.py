@@ -4,7 +4,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..common_params import check_common, Common, COMMON_SPECS, MODE_SPEC
+from ..common_params import check_common, Common, COMMON_SPECS, MAX_FORCE_SPEC, MODE_SPEC
 from ..parameters import (
     BEFORE_EPISODE, BOOL, DOUBLE, FromSetup, READ_ONLY, Spec, STRING)
 from ..schedule import WATCHDOG_ACTIONS
@@ -29,6 +29,7 @@ PLANT_SPECS = COMMON_SPECS + (MODE_SPEC,) + (
     Spec('force_limit', DOUBLE, FromSetup(lambda s: float(s.force_limit)),
          'Actuator force limit [N] applied to the force reaching the structure; 0 = none',
          low=0.0),
+    MAX_FORCE_SPEC,
     Spec('clock_period', DOUBLE, DEFAULT_CLOCK_PERIOD,
          'Lockstep: sim time [s] between two /clock messages (ROS time of the nodes steps by '
          'it; the loop itself follows the stamps); 0 = every sample', low=0.0, high=60.0),
@@ -68,6 +69,7 @@ class PlantConfig:
     mode: str
     watchdog_timeout: float
     watchdog_action: str
+    max_force: float
 
 
 def check_plant(values):
@@ -93,4 +95,5 @@ def check_plant(values):
     return PlantConfig(common, checked.ground, values['force_limit'], values['clock_period'],
                        values['wait_for_recorder'], values['startup_delay'],
                        values['startup_timeout'], values['peer_timeout'], values['mode'],
-                       values['watchdog_timeout'], values['watchdog_action'])
+                       values['watchdog_timeout'], values['watchdog_action'],
+                       values['max_force'])

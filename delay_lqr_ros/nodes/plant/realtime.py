@@ -16,6 +16,7 @@ release-to-arrival latency and the watchdog's gaps.
 from rclpy.clock import Clock, ClockType
 
 from .. import topics
+from ..faults import realtime_window
 from .stepper import Stepper
 from ..schedule import ForceTimeline, RESOLUTION_NS
 from ..timing import period_timing, spread
@@ -66,17 +67,18 @@ class RealtimeStepper(Stepper):
 
     def take(self, msg):
         """Take a force: it acts from now on."""
-        force = self._outputs.guard.read(topics.APPLIED_FORCE, self._read_force, msg,
-                                         order=None)
+        now = self._wall.now().nanoseconds
+        topic = topics.APPLIED_FORCE
+        guard = self._outputs.guard
+        force = guard.read(topic, self._read_force, msg, order=None,
+                           window=realtime_window(now, self._period_ns))
         if force is None:
             return
         stamp, force = force
-        now = self._wall.now().nanoseconds
         logger = self._node.get_logger()
-        if not self._timeline.arrive(now, stamp, force):
-            logger.warning(
-                f'applied_force released at {stamp} ns, before the previous one: ignored',
-                throttle_duration_sec=1.0)
+        if not self._timeline.arrive(now, stamp, self._capped(force)):
+            guard.drop(topic, 'stale', f'{topic}: released at {stamp} ns, before the '
+                                       'previous one')
         elif stamp - now > FUTURE_TOLERANCE_NS:
             logger.warning(
                 f'applied_force arrived {(stamp - now) / 1e9:.6f} s before its release stamp: '

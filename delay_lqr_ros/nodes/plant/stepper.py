@@ -77,6 +77,10 @@ class Stepper:
         self._z = [0.0] * (2 * n)  # Python floats: encoded and checked every sample
         self.saturated = 0
         """Samples in which the force limit clipped a force."""
+        self.peak_received = 0.0
+        """Largest |force| [N] received (before max_force clipped it)."""
+        self.peak_applied = 0.0
+        """Largest |force| [N] that acted on the structure."""
 
     @property
     def pending(self):
@@ -99,15 +103,33 @@ class Stepper:
         """Stop; return the entries this stepper adds to the ``episode_end`` summary."""
         return {}
 
+    def _capped(self, force):
+        """Return a received force within max_force (clipped and counted beyond it)."""
+        peak = max(map(abs, force))
+        if peak > self.peak_received:
+            self.peak_received = peak
+        limit = self._config.max_force
+        if peak <= limit:
+            return force
+        topic = 'applied_force'
+        self._outputs.guard.clip(topic, f'{topic}: force {peak:g} N beyond max_force = '
+                                        f'{limit:g} N')
+        return tuple(min(max(f, -limit), limit) for f in force)
+
     def _clip(self, segments):
         """Apply the force limit to each segment; count the sample if it clipped."""
         limit = self._config.force_limit
-        if not limit:
-            return segments
-        clipped = [(duration, saturate(f, limit)) for duration, f in segments]
-        if any(not np.array_equal(c, f) for (_, c), (_, f) in zip(clipped, segments)):
-            self.saturated += 1
-        return clipped
+        if limit:
+            clipped = [(duration, saturate(f, limit)) for duration, f in segments]
+            if any(not np.array_equal(c, f) for (_, c), (_, f) in zip(clipped, segments)):
+                self.saturated += 1
+            segments = clipped
+        for duration, force in segments:
+            if duration:
+                peak = max(map(abs, force))
+                if peak > self.peak_applied:
+                    self.peak_applied = peak
+        return segments
 
     def _next_sample(self):
         """Go on to sample k + 1 (Z(k+1) is in); return False if the episode ended there."""
