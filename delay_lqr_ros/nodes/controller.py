@@ -32,8 +32,10 @@ by the law at once.
 import numpy as np
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
+from std_msgs.msg import String
 
 from . import topics
+from .diagnostics import Health
 from .executor import spin_node
 from .faults import InputGuard
 from .messages import read_state
@@ -60,6 +62,11 @@ class ControllerNode(Node):
         self._params = ParameterSet(self, CONTROLLER_SPECS, check_controller, self._configure)
         self._state_sub = self.create_subscription(
             JointState, topics.STATE, self._on_state, topics.LOOP_QOS, raw=True)
+        self._health = Health(self, self._guard, lambda: {
+            'clipped.actuator_command': self._law.clipped, 'bumpless_hold': self._hold,
+            'enabled': self._active.enabled})
+        self._end_sub = self.create_subscription(
+            String, topics.EPISODE_END, self._on_end, topics.LATCHED_QOS)
 
     @property
     def dropped(self):
@@ -147,6 +154,11 @@ class ControllerNode(Node):
                 self.get_logger().error(f'{error}: commanding zero force')
                 u = np.zeros(self._r)
         self._command_pub.publish(self._command_wire.encode(stamp, u))
+
+    def _on_end(self, msg):
+        """Log the totals when the plant ends the episode."""
+        self.get_logger().info(f'episode end: state {self._guard.totals()}; commands clipped '
+                               f'to max_force: {self._law.clipped}')
 
 
 def main(args=None):

@@ -32,8 +32,10 @@ commands wait; a command beyond that is dropped and logged.
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
+from std_msgs.msg import String
 
 from . import topics
+from .diagnostics import Health
 from .executor import spin_node
 from .faults import InputGuard, realtime_window
 from .messages import read_force
@@ -87,6 +89,15 @@ class DelayNode(Node):
         self._read, self._clipped = read_forwarded, clipped
         self._command_sub = self.create_subscription(
             JointState, topics.ACTUATOR_COMMAND, self._on_command, topics.LOOP_QOS, raw=True)
+        self._health = Health(self, self._guard, lambda: {
+            'queue_depth': len(self._queue) if self._queue is not None else 0,
+            'mode': self._config.mode})
+        self._end_sub = self.create_subscription(
+            String, topics.EPISODE_END, self._on_end, topics.LATCHED_QOS)
+
+    def _on_end(self, msg):
+        """Log the totals when the plant ends the episode."""
+        self.get_logger().info(f'episode end: actuator_command {self._guard.totals()}')
 
     @property
     def delay(self):

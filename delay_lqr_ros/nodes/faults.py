@@ -25,7 +25,7 @@ Stamp windows (where a message may be stamped to be used at all):
     the stream itself has moved (a new episode, samples lost in the
     middleware), and is taken: the node re-synchronises after one sample.
 ``window`` (real time: the delay node and the plant, against the wall clock)
-    absolute bounds computed by the node, e.g. [now - 1 s, now + T].
+    absolute bounds computed by the node, e.g. [now - 10 s, now + T].
 
 A value beyond the actuator's capacity (``max_force``) is clipped, not
 dropped, and counted apart as ``clipped`` (``{topic: count}``).

@@ -28,6 +28,7 @@ from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import String
 
 from .. import topics
+from ..diagnostics import Health
 from ..executor import spin_node
 from ..faults import InputGuard
 from ..common_params import REALTIME
@@ -76,6 +77,7 @@ class PlantNode(Node):
         self._startup_timer = self.create_timer(
             STARTUP_POLL, self._try_start, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._waiting_since = self._startup_timer.clock.now()
+        self._health = Health(self, self._guard, self._health_values)
         self.get_logger().info(
             f'{self._stepper.samples} samples of T = {self._config.common.sample_period:g} s; '
             'waiting for controller, delay' + (
@@ -97,9 +99,23 @@ class PlantNode(Node):
         return self._guard.dropped
 
     @property
+    def clipped(self):
+        """Forces clipped to ``max_force`` so far, ``{'applied_force': count}``."""
+        return self._guard.clipped
+
+    @property
     def pending(self):
         """Number of forces held for later samples (lockstep)."""
         return self._stepper.pending
+
+    def _health_values(self):
+        """Return the plant's entries of its /diagnostics status."""
+        stepper = self._stepper
+        episode = ('ended' if self._finished else 'running' if self._running else 'waiting')
+        values = {'episode': episode, 'sample': stepper.k, 'queue_depth': stepper.pending,
+                  'peak_applied_force_N': stepper.peak_applied}
+        values.update(stepper.health())
+        return values
 
     def _configure(self, config, changed):
         """Take a validated configuration (ground motion changes only before the start)."""

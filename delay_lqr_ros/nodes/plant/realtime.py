@@ -53,6 +53,12 @@ class RealtimeStepper(Stepper):
             self._timeline.configure_watchdog(
                 seconds_to_ns(config.watchdog_timeout), config.watchdog_action)
 
+    def health(self):
+        """Return the watchdog state and the missed ticks (the plant's /diagnostics)."""
+        timeline = self._timeline
+        return {'watchdog': 'tripped' if timeline is not None and timeline.tripped else 'ok',
+                'missed_ticks': self._missed}
+
     def start(self):
         """Publish sample 0 now, then complete one sample per tick of the wall clock."""
         config = self._config

@@ -87,6 +87,10 @@ class Stepper:
         """Number of forces held for later samples."""
         return 0
 
+    def health(self):
+        """Return this stepper's entries of the plant's /diagnostics status."""
+        return {}
+
     def configure(self, config):
         """Take a changed configuration (live parameters only: the building stays)."""
         self._config = config

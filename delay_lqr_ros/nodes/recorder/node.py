@@ -42,6 +42,7 @@ from .bag import BagError, BagRecorder
 from .files import BAG_DIR, write_files
 from .log import CHANNELS, EpisodeLog, RealtimeLog, RecordingError
 from .. import topics
+from ..diagnostics import Health
 from ..executor import spin_node
 from ..faults import InputGuard, MONOTONIC, STRICT
 from ..messages import read_floor_acceleration, read_force, read_ground, read_state
@@ -49,6 +50,7 @@ from .. import wire
 from .params import check_recorder, RECORDER_SPECS
 from ..common_params import REALTIME
 from ..parameters import ParameterSet
+from ...core.setup_check import MAX_DELAY_PERIODS
 
 FINISH_GRACE = 0.5
 """Real-time mode: longest wait [s, wall clock] for the last command after episode_end."""
@@ -93,9 +95,13 @@ class RecorderNode(Node):
              lambda m: read_force(m, r, topics.ACTUATOR_COMMAND)),
             (topics.APPLIED_FORCE, 'applied', wire.force_format(r), lambda m: read_force(m, r)),
         )
+        # Stamp windows (see ..faults): a sampled topic within one period of its last stamp;
+        # the applied forces within the longest delay (a delay set longer moves them ahead).
+        period = self._params.config.common.period_ns
         self._inputs = {
             channel: (topic, layout, layout.reader(read),
-                      MONOTONIC if topic == topics.APPLIED_FORCE else STRICT)
+                      *((MONOTONIC, (MAX_DELAY_PERIODS + 1) * period)
+                        if topic == topics.APPLIED_FORCE else (STRICT, period)))
             for topic, channel, layout, read in inputs}
         self._received = {channel: [] for channel in CHANNELS}
         """Messages of each channel received and not read yet (serialized)."""
@@ -108,6 +114,10 @@ class RecorderNode(Node):
             String, topics.EPISODE_END, self._on_end, topics.LATCHED_QOS))
         self._subs.append(self.create_subscription(
             Empty, topics.PEAKS_REQUEST, self._on_request, topics.LOOP_QOS))
+        self._health = Health(self, self._guard, lambda: {
+            'episode': 'recorded' if self._result is not None else
+            'ended' if self._end is not None else 'recording',
+            'unread_messages': sum(map(len, self._received.values()))})
 
     def _open_bag(self, output_dir):
         if not output_dir:
@@ -166,8 +176,8 @@ class RecorderNode(Node):
         received = self._received[channel]
         if not received:
             return
-        topic, layout, reader, order = self._inputs[channel]
-        stamps, values = self._guard.read_many(topic, layout, reader, received, order)
+        topic, layout, reader, order, step = self._inputs[channel]
+        stamps, values = self._guard.read_many(topic, layout, reader, received, order, step)
         self._read[channel] += len(received)
         received.clear()
         self._log.extend(channel, stamps, values)
