@@ -23,6 +23,7 @@ from rclpy.clock import Clock, ClockType
 from std_msgs.msg import String
 
 from .. import topics
+from ..faults import realtime_window
 from .stepper import Stepper
 from ..schedule import ForceTimeline, RESOLUTION_NS
 from ..timing import period_timing, spread
@@ -66,6 +67,12 @@ class RealtimeStepper(Stepper):
             self._timeline.configure_watchdog(
                 seconds_to_ns(config.watchdog_timeout), config.watchdog_action)
 
+    def health(self):
+        """Return the watchdog state and the missed ticks (the plant's /diagnostics)."""
+        timeline = self._timeline
+        return {'watchdog': 'tripped' if timeline is not None and timeline.tripped else 'ok',
+                'missed_ticks': self._missed}
+
     def start(self):
         """Publish sample 0 now, then complete one sample per tick of the wall clock."""
         config = self._config
@@ -80,20 +87,21 @@ class RealtimeStepper(Stepper):
 
     def take(self, msg):
         """Take a force: it acts from now on."""
-        force = self._outputs.guard.read(topics.APPLIED_FORCE, self._read_force, msg,
-                                         order=None)
+        now = self._wall.now().nanoseconds
+        topic = topics.APPLIED_FORCE
+        guard = self._outputs.guard
+        force = guard.read(topic, self._read_force, msg, order=None,
+                           window=realtime_window(now, self._period_ns))
         if force is None:
             return
         stamp, force = force
-        now = self._wall.now().nanoseconds
         logger = self._node.get_logger()
-        arrived = self._timeline.arrive(now, stamp, force)
+        arrived = self._timeline.arrive(now, stamp, self._capped(force))
         if len(self._timeline.latencies_ns) - self._sent >= ARRIVALS_EVERY:
             self._send_arrivals()
         if not arrived:
-            logger.warning(
-                f'applied_force released at {stamp} ns, before the previous one: ignored',
-                throttle_duration_sec=1.0)
+            guard.drop(topic, 'stale', f'{topic}: released at {stamp} ns, before the '
+                                       'previous one')
         elif stamp - now > FUTURE_TOLERANCE_NS:
             logger.warning(
                 f'applied_force arrived {(stamp - now) / 1e9:.6f} s before its release stamp: '

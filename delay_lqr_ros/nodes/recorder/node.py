@@ -43,6 +43,7 @@ from .bag import BagError, BagRecorder
 from .files import BAG_DIR, write_files
 from .log import CHANNELS, EpisodeLog, RealtimeLog
 from .. import topics
+from ..diagnostics import Health
 from ..executor import spin_node
 from ..faults import InputGuard, MONOTONIC, STRICT
 from ..messages import read_floor_acceleration, read_force, read_ground, read_state
@@ -50,6 +51,7 @@ from .. import wire
 from .params import check_recorder, RECORDER_SPECS
 from ..common_params import REALTIME
 from ..parameters import ParameterSet
+from ...core.setup_check import MAX_DELAY_PERIODS
 
 CLIP_WORDS = ('clip', 'saturat')
 """A count in episode_end whose key holds one of these is reported under ``clipped``."""
@@ -62,6 +64,11 @@ MAX_ARRIVALS = 10_000_000
 
 FINISH_GRACE = 0.5
 """Real-time mode: longest wait [s, wall clock] for the last command after episode_end."""
+
+GAP_WINDOW = 50
+"""Periods a sampled topic's stamp may jump ahead of the last one and still be taken (a run
+of up to GAP_WINDOW - 1 lost samples is recorded as a gap; a stamp further ahead is out of
+window, as one off by an hour is)."""
 
 READ_EVERY = 1024
 """Messages of a channel kept serialized until they are read together: reading many at once is
@@ -109,9 +116,15 @@ class RecorderNode(Node):
              lambda m: read_force(m, r, topics.ACTUATOR_COMMAND)),
             (topics.APPLIED_FORCE, 'applied', wire.force_format(r), lambda m: read_force(m, r)),
         )
+        # Stamp windows (see ..faults): a sampled topic within GAP_WINDOW periods of its last
+        # stamp (samples the middleware lost are gaps of the recording, not a reason to drop
+        # the next one); the applied forces within the longest delay (a delay set longer moves
+        # them ahead).
+        period = self._params.config.common.period_ns
         self._inputs = {
             channel: (topic, layout, layout.reader(read),
-                      MONOTONIC if topic == topics.APPLIED_FORCE else STRICT)
+                      *((MONOTONIC, (MAX_DELAY_PERIODS + 1) * period)
+                        if topic == topics.APPLIED_FORCE else (STRICT, GAP_WINDOW * period)))
             for topic, channel, layout, read in inputs}
         self._received = {channel: [] for channel in CHANNELS}
         """Messages of each channel received and not read yet (serialized)."""
@@ -128,6 +141,10 @@ class RecorderNode(Node):
         """The plant's arrival latencies [ns] by arrival index (real time)."""
         self._subs.append(self.create_subscription(
             String, topics.ARRIVAL_LATENCIES, self._on_latencies, topics.LOOP_QOS))
+        self._health = Health(self, self._guard, lambda: {
+            'episode': 'recorded' if self._result is not None else
+            'ended' if self._end is not None else 'recording',
+            'unread_messages': sum(map(len, self._received.values()))})
 
     def _open_bag(self, output_dir):
         if not output_dir:
@@ -197,8 +214,8 @@ class RecorderNode(Node):
         received = self._received[channel]
         if not received:
             return
-        topic, layout, reader, order = self._inputs[channel]
-        stamps, values = self._guard.read_many(topic, layout, reader, received, order)
+        topic, layout, reader, order, step = self._inputs[channel]
+        stamps, values = self._guard.read_many(topic, layout, reader, received, order, step)
         self._read[channel] += len(received)
         received.clear()
         self._log.extend(channel, stamps, values)
