@@ -25,11 +25,12 @@ setup(
     maintainer_email='delay-lqr-ros@example.com',
     python_requires='>=3.10',
     packages=find_packages(include=[PACKAGE, PACKAGE + '.*']),
-    package_data={PACKAGE: ['data/*.csv', 'data/*.md', 'config/*.yaml']},
+    package_data={PACKAGE: ['data/*.csv', 'data/*.md']},
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
         ('share/' + PACKAGE, ['package.xml']),
-        ('share/' + PACKAGE + '/config', glob(PACKAGE + '/config/*.yaml')),
+        ('share/' + PACKAGE + '/config', sorted(glob('config/*.yaml'))),
+        ('share/' + PACKAGE + '/launch', sorted(glob('launch/*.launch.py'))),
     ],
     # rclpy and the message packages are ROS dependencies (package.xml): a ROS distro provides
     # them, and pip users get them from the PyPI wheels through the 'kilted' or 'jazzy' extra.

@@ -283,6 +283,9 @@ def test_a_flood_of_forces_leaves_the_plant_queue_at_its_bound(ros_context, benc
     peer.create_subscription(JointState, 'actuator_command', lambda m: None, 1)
     peer.create_publisher(JointState, 'actuator_command', 1)
     peer.create_publisher(JointState, 'applied_force', 1)
+    ready = peer.create_publisher(String, topics.PEER_READY, topics.LATCHED_QOS)
+    for name in ('controller', 'delay'):  # the start-up handshake (nodes.readiness)
+        ready.publish(String(data=json.dumps({'node': name, 'ready': True, 'missing': []})))
     assert spin_until(executor, lambda: bool(started))
     [receive] = [s.callback for s in plant.subscriptions if s.topic_name.endswith('applied_force')]
     capfd.readouterr()

@@ -56,14 +56,13 @@ print(json.dumps({
 
 
 def bundled_resources():
-    """Package-relative names of the data and parameter files the package must carry."""
+    """Package-relative names of the data files the package must carry."""
     package_dir = ROOT / PACKAGE
     found = {path.relative_to(package_dir).as_posix()
-             for pattern in ('data/*.csv', 'data/*.md', 'config/*.yaml')
+             for pattern in ('data/*.csv', 'data/*.md')
              for path in package_dir.glob(pattern)}
     return sorted(found | {'data/elcentro_1940_ns_caltech.csv',
-                           'data/elcentro_1940_ns_chopra.csv', 'data/README.md',
-                           'config/paper.yaml'})
+                           'data/elcentro_1940_ns_chopra.csv', 'data/README.md'})
 
 
 def setup_keywords():
@@ -278,6 +277,6 @@ def test_colcon_install_has_the_ros_layout():
     assert marker.is_file(), 'ament index marker {} missing'.format(marker)
     share = prefix / 'share' / PACKAGE
     assert (share / 'package.xml').read_bytes() == (ROOT / 'package.xml').read_bytes()
-    configs = {path.name for path in (ROOT / PACKAGE / 'config').glob('*.yaml')}
-    assert 'paper.yaml' in configs
+    configs = {path.name for path in (ROOT / 'config').glob('*.yaml')}
+    assert {'paper.yaml', 'rig.yaml'} <= configs
     assert {path.name for path in (share / 'config').glob('*.yaml')} == configs

@@ -6,13 +6,13 @@ building and the sampling period), and the sections of the plant, the
 controller and the delay node hold their own parameters.  A node's section may
 be named '/**/plant' (the node in any namespace, as in the bundled file),
 'plant' or '/plant'.  The bundled ``config/paper.yaml`` is the paper's set-up
-and the default.
+and the default (see :func:`default_config_path`).
 """
 
 from dataclasses import dataclass, field, replace
-from importlib import resources
 import os
 import pathlib
+import sysconfig
 
 import numpy as np
 import yaml
@@ -51,9 +51,62 @@ class _Loader(yaml.SafeLoader):
             self._depth -= 1
 
 
-def default_config_path() -> pathlib.Path:
-    """Return the path of the bundled parameters file of the paper's set-up."""
-    return pathlib.Path(str(resources.files('delay_lqr_ros') / 'config' / 'paper.yaml'))
+PACKAGE = 'delay_lqr_ros'
+DEFAULT_CONFIG = 'paper.yaml'
+
+
+def config_dirs():
+    """Yield the directories that may hold the package's parameter files, first first.
+
+    The files live in the repository's top-level ``config/`` and are installed to
+    ``<prefix>/share/delay_lqr_ros/config/`` by colcon and by pip (data files).  From a
+    source tree or an editable install that is ``config/`` beside the package; from an
+    install, ``share/delay_lqr_ros/config`` of the prefix the package was imported from
+    (found by walking up from this module: ``<prefix>/lib/pythonX.Y/site-packages/...``),
+    then that of the running Python's prefix and of the ament index.
+
+    Yields
+    ------
+    pathlib.Path
+    """
+    here = pathlib.Path(__file__).resolve()
+    source = here.parents[2]
+    if (source / 'package.xml').is_file():
+        yield source / 'config'
+    share = pathlib.Path('share', PACKAGE, 'config')
+    yield from (parent / share for parent in here.parents[3:])
+    yield pathlib.Path(sysconfig.get_path('data')) / share
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        yield pathlib.Path(get_package_share_directory(PACKAGE)) / 'config'
+    except (ImportError, LookupError, OSError):
+        pass  # no ament index, or it does not know the package
+
+
+def default_config_path(name: str = DEFAULT_CONFIG) -> pathlib.Path:
+    """Return the path of an installed parameters file (default: the paper's set-up).
+
+    Parameters
+    ----------
+    name : str
+        File name in ``config/``: ``'paper.yaml'`` or ``'rig.yaml'``.
+
+    Returns
+    -------
+    pathlib.Path
+
+    Raises
+    ------
+    ConfigError
+        When no directory of :func:`config_dirs` holds the file.
+    """
+    dirs = []
+    for directory in config_dirs():
+        if (directory / name).is_file():
+            return directory / name
+        dirs.append(directory)
+    raise ConfigError(f'{name}: not found in {", ".join(str(d) for d in dict.fromkeys(dirs))} '
+                      f'(is {PACKAGE} installed with its data files?)')
 
 
 @dataclass(frozen=True)

@@ -1,9 +1,9 @@
-"""The parameters every node declares ('/**': building and sampling period) and ``mode``."""
+"""The parameters every node declares ('/**': building, sampling period, exit) and ``mode``."""
 
 from dataclasses import dataclass
 
 from .parameters import (
-    DOUBLE, DOUBLE_ARRAY, FromSetup, INTEGER_ARRAY, ParameterError, READ_ONLY, Spec, STRING)
+    BOOL, DOUBLE, DOUBLE_ARRAY, FromSetup, INTEGER_ARRAY, ParameterError, READ_ONLY, Spec, STRING)
 from ..core.config import Setup
 from ..core.model import MAX_STORIES, ShearBuilding
 from ..core.setup_check import (
@@ -21,6 +21,8 @@ def longest_delay(delay, sample_period):
 LONGEST_NOTE = (f'min({DEFAULT_MAX_DELAY:g} s, {MAX_DELAY_PERIODS} sample_period), at least '
                 "the set-up's {}")
 """How the default longest delay follows from the set-up (``.format(delay name)``)."""
+
+EXIT_ON_EPISODE_END = 'exit_on_episode_end'
 
 LOCKSTEP = 'lockstep'
 REALTIME = 'realtime'
@@ -43,6 +45,10 @@ COMMON_SPECS = (
          FromSetup(lambda s: list(s.building.actuator_stories)),
          'Story (1-based) of each actuator', READ_ONLY, low=1, high=MAX_STORIES,
          constraints='at most the number of stories'),
+    Spec(EXIT_ON_EPISODE_END, BOOL, False,
+         'Stop the node (status 0) once the episode has ended: the plant once its episode_end '
+         'is acknowledged, the recorder once its files are written, the others on episode_end '
+         '(what the launch file sets)', READ_ONLY),
 )
 
 MODE_SPEC = Spec(

@@ -36,6 +36,7 @@ from .faults import InputGuard
 from .messages import read_state
 from .controller_params import check_controller, CONTROLLER_SPECS, DESIGN_PARAMETERS
 from .parameters import ParameterSet
+from .readiness import all_matched, Readiness
 from .wire import force_format, state_format
 from ..core.controller import ControlLawError, DelayCompensatedLaw
 from ..core.lqr import Design, METHODS
@@ -55,6 +56,10 @@ class ControllerNode(Node):
         self._params = ParameterSet(self, CONTROLLER_SPECS, self._check, self._configure)
         self._state_sub = self.create_subscription(
             JointState, topics.STATE, self._on_state, topics.LOOP_QOS, raw=True)
+        self._readiness = Readiness(self, (
+            (topics.STATE, lambda: self._state_sub.get_publisher_count() >= 1),
+            (topics.ACTUATOR_COMMAND,
+             lambda: all_matched(self._command_pub, self, topics.ACTUATOR_COMMAND))))
 
     @property
     def dropped(self):

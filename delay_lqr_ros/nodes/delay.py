@@ -35,6 +35,7 @@ from .messages import read_force
 from .common_params import REALTIME
 from .delay_params import check_delay, DELAY_SPECS
 from .parameters import ParameterSet
+from .readiness import all_matched, Readiness
 from .schedule import ReleaseQueue
 from .wire import force_format
 from ..core.discretization import decompose_delay
@@ -75,6 +76,10 @@ class DelayNode(Node):
         self._read = read_forwarded
         self._command_sub = self.create_subscription(
             JointState, topics.ACTUATOR_COMMAND, self._on_command, topics.LOOP_QOS, raw=True)
+        self._readiness = Readiness(self, (
+            (topics.ACTUATOR_COMMAND, lambda: self._command_sub.get_publisher_count() >= 1),
+            (topics.APPLIED_FORCE,
+             lambda: all_matched(self._applied_pub, self, topics.APPLIED_FORCE))))
 
     @property
     def delay(self):

@@ -24,6 +24,7 @@ EPISODE_END = 'episode_end'
 ARRIVAL_LATENCIES = 'arrival_latencies'
 PEAKS = 'peaks'
 PEAKS_REQUEST = 'peaks_request'
+PEER_READY = 'peer_ready'
 
 LOOP_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
@@ -45,3 +46,10 @@ CLOCK_QOS = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.VOLATILE)
 """/clock: reliable, so both reliable and best-effort subscribers match."""
+
+READY_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=10,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL)
+"""The plant's subscription to peer_ready: the last word of each of the three peers."""

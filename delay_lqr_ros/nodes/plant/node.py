@@ -32,6 +32,7 @@ from ..executor import spin_node
 from ..faults import InputGuard
 from ..common_params import REALTIME
 from ..parameters import ParameterSet
+from ..readiness import all_matched, PeerTable
 from .lockstep import LockstepStepper
 from .params import check_plant, GROUND_PARAMETERS, PLANT_SPECS
 from .realtime import RealtimeStepper
@@ -73,6 +74,7 @@ class PlantNode(Node):
         self._params = ParameterSet(self, PLANT_SPECS, check_plant, self._configure)
         self._force_sub = self.create_subscription(
             JointState, topics.APPLIED_FORCE, self._on_force, topics.LOOP_QOS, raw=True)
+        self._peers = PeerTable(self)
         self._matched_since = None
         self._startup_timer = self.create_timer(
             STARTUP_POLL, self._try_start, clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -115,19 +117,38 @@ class PlantNode(Node):
         stepper = RealtimeStepper if config.mode == REALTIME else LockstepStepper
         self._stepper = stepper(self, config, self._outputs, self._end)
 
+    def _waited_peers(self):
+        """Return the names of the peers the episode waits for."""
+        return ('controller', 'delay') + (('recorder',) if self._config.wait_for_recorder else ())
+
     def _peers_matched(self):
-        """Return True once controller, delay node (and recorder) are connected."""
+        """Return True once every peer says it is matched, and the plant's endpoints are."""
         recorder = self._config.wait_for_recorder
         matched = (
-            self._state_pub.get_subscription_count() >= 1 + recorder
+            all_matched(self._state_pub, self, topics.STATE, 1 + recorder)
             and self._force_sub.get_publisher_count() >= 1
-            and self.count_subscribers(topics.ACTUATOR_COMMAND) >= 1 + recorder
-            and self.count_publishers(topics.ACTUATOR_COMMAND) >= 1)
+            and all(self._peers.ready(name) for name in self._waited_peers()))
         if recorder:
-            matched = (matched and self._accel_pub.get_subscription_count() >= 1
-                       and self._ground_pub.get_subscription_count() >= 1
-                       and self.count_subscribers(topics.APPLIED_FORCE) >= 2)
+            matched = (matched
+                       and all_matched(self._accel_pub, self, topics.FLOOR_ACCELERATION)
+                       and all_matched(self._ground_pub, self, topics.GROUND_ACCELERATION))
         return matched
+
+    def _startup_failure(self, limit):
+        """Return the one-line reason of a start-up timeout after ``limit`` s."""
+        names = {'controller': 'controller', 'delay': 'delay node', 'recorder': 'recorder'}
+        unheard = [names[name] for name in self._waited_peers() if not self._peers.heard(name)]
+        if unheard:
+            missing = ' and '.join(unheard)
+            verb = 'are they' if len(unheard) > 1 else 'is it'
+            return (f'{missing} not found after {limit:g} s: {verb} running, with the '
+                    f'same ROS_DOMAIN_ID and namespace ({self.get_namespace()})?')
+        unmatched = '; '.join(
+            f"{names[name]}: {', '.join(self._peers.missing(name))}"
+            for name in self._waited_peers() if not self._peers.ready(name))
+        return (f'peers found but not all their topics matched after {limit:g} s'
+                + (f' ({unmatched} not matched)' if unmatched else '')
+                + ': do their topic names and QoS match?')
 
     def _missing_peers(self):
         """Return a phrase naming the peers not found, e.g. 'controller and delay node'."""
@@ -147,15 +168,7 @@ class PlantNode(Node):
             limit = self._config.startup_timeout
             if limit and waited >= limit:
                 self._stop_timer(self._startup_timer)
-                missing = self._missing_peers()
-                if missing:
-                    verb = 'are they' if ' and ' in missing else 'is it'
-                    why = (f'{missing} not found after {limit:g} s: {verb} running, with the '
-                           f'same ROS_DOMAIN_ID and namespace ({self.get_namespace()})?')
-                else:
-                    why = (f'peers found but not all their topics matched after {limit:g} s: '
-                           'do their topic names and QoS match?')
-                self._fail('startup_timeout', why)
+                self._fail('startup_timeout', self._startup_failure(limit))
             return
         if self._matched_since is None:
             self._matched_since = now

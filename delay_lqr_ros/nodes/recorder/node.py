@@ -50,6 +50,7 @@ from .. import wire
 from .params import check_recorder, RECORDER_SPECS
 from ..common_params import REALTIME
 from ..parameters import ParameterSet
+from ..readiness import Readiness
 
 CLIP_WORDS = ('clip', 'saturat')
 """A count in episode_end whose key holds one of these is reported under ``clipped``."""
@@ -122,6 +123,9 @@ class RecorderNode(Node):
             for topic, channel, layout, _ in inputs]
         self._subs.append(self._subscribe(
             String, topics.EPISODE_END, self._on_end, topics.LATCHED_QOS))
+        self._readiness = Readiness(self, [
+            (sub.topic_name, lambda sub=sub: sub.get_publisher_count() >= 1)
+            for sub in self._subs])
         self._subs.append(self.create_subscription(
             Empty, topics.PEAKS_REQUEST, self._on_request, topics.LOOP_QOS))
         self._latencies = {}

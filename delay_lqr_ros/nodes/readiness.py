@@ -1,0 +1,105 @@
+"""The start-up handshake: each peer tells the plant when its loop topics are matched.
+
+A graph count (``count_publishers``) says that an endpoint exists somewhere, not that it is
+matched with this node's: DDS matches each pair of endpoints on its own, and a message
+published before its reader is matched is lost (the loop topics are volatile).  So the
+controller, the delay node and the recorder each check their *own* matched counts, and
+publish the result on the latched ``peer_ready`` topic; the plant starts the episode only
+when every peer it waits for says it is ready and the plant's own endpoints are matched too.
+Any start order, with any gaps up to the plant's ``startup_timeout``, thus starts the same
+episode.
+"""
+
+import json
+
+from rclpy.clock import Clock, ClockType
+from std_msgs.msg import String
+
+from . import topics
+
+POLL = 0.05
+"""Period [s, wall clock] at which a peer checks its matched counts."""
+
+
+def all_matched(publisher, node, topic, least=1):
+    """Return True once ``publisher`` is matched with every subscription of ``topic``.
+
+    Parameters
+    ----------
+    publisher : rclpy.publisher.Publisher
+    node : rclpy.node.Node
+    topic : str
+        The publisher's topic, as given to ``create_publisher``.
+    least : int
+        The fewest matched subscriptions that count.
+
+    Returns
+    -------
+    bool
+    """
+    matched = publisher.get_subscription_count()
+    return matched >= max(least, node.count_subscribers(topic))
+
+
+class Readiness:
+    """Publishes ``{"node", "ready", "missing"}`` on ``peer_ready`` whenever it changes.
+
+    Parameters
+    ----------
+    node : rclpy.node.Node
+    checks : sequence of (str, callable)
+        ``(what, matched)``: ``matched()`` is True once that endpoint is matched; ``what``
+        names it in ``missing`` (e.g. ``'state'``).
+    """
+
+    def __init__(self, node, checks):
+        self._node = node
+        self._checks = tuple(checks)
+        self._missing = None
+        self._pub = node.create_publisher(String, topics.PEER_READY, topics.LATCHED_QOS)
+        self._timer = node.create_timer(
+            POLL, self._poll, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def _poll(self):
+        missing = [what for what, matched in self._checks if not matched()]
+        if missing == self._missing:
+            return
+        self._missing = missing
+        self._pub.publish(String(data=json.dumps(
+            {'node': self._node.get_name(), 'ready': not missing, 'missing': missing})))
+
+
+class PeerTable:
+    """The plant's view of its peers' ``peer_ready`` messages.
+
+    Parameters
+    ----------
+    node : rclpy.node.Node
+        The plant; a latched subscription to ``peer_ready`` is created on it.
+    """
+
+    def __init__(self, node):
+        self._status = {}
+        self._logger = node.get_logger()
+        self._sub = node.create_subscription(
+            String, topics.PEER_READY, self._on_ready, topics.READY_QOS)
+
+    def _on_ready(self, msg):
+        try:
+            status = json.loads(msg.data)
+            self._status[str(status['node'])] = (bool(status['ready']),
+                                                 list(status.get('missing', ())))
+        except (ValueError, TypeError, KeyError) as error:
+            self._logger.warning(f'{topics.PEER_READY}: unreadable {msg.data!r} ({error!r})')
+
+    def ready(self, name):
+        """Return True if the peer named ``name`` said it is ready (its last word)."""
+        return self._status.get(name, (False, ()))[0]
+
+    def heard(self, name):
+        """Return True if the peer named ``name`` has said anything."""
+        return name in self._status
+
+    def missing(self, name):
+        """Return the endpoints the peer ``name`` last said were not matched."""
+        return self._status.get(name, (False, ()))[1]
