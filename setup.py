@@ -50,6 +50,11 @@ setup(
             'controller = delay_lqr_ros.nodes.controller:main',
             'delay = delay_lqr_ros.nodes.delay:main',
             'recorder = delay_lqr_ros.nodes.recorder.node:main',
+            # The same nodes under names that cannot collide with other tools on a PATH.
+            'delay-lqr-plant = delay_lqr_ros.nodes.plant.node:main',
+            'delay-lqr-controller = delay_lqr_ros.nodes.controller:main',
+            'delay-lqr-delay = delay_lqr_ros.nodes.delay:main',
+            'delay-lqr-recorder = delay_lqr_ros.nodes.recorder.node:main',
         ],
     },
 )

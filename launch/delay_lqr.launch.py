@@ -15,6 +15,7 @@ the recorder's exit shuts the launch down (the controller and the delay node hav
 on ``episode_end`` by then).  A node that fails (non-zero exit) shuts it down too.
 """
 
+import contextlib
 import os
 import tempfile
 
@@ -96,7 +97,13 @@ def nodes(context):
                                                on_exit=on_plant_exit)),
             RegisterEventHandler(OnProcessExit(target_action=actions['recorder'],
                                                on_exit=on_recorder_exit)),
-            RegisterEventHandler(OnShutdown(on_shutdown=lambda *_: os.unlink(file.name)))]
+            RegisterEventHandler(OnShutdown(on_shutdown=lambda *_: remove(file.name)))]
+
+
+def remove(path):
+    """Remove a file, if it is still there (each shutdown event calls this)."""
+    with contextlib.suppress(FileNotFoundError):
+        os.unlink(path)
 
 
 def generate_launch_description():

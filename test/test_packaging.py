@@ -152,11 +152,12 @@ def test_console_scripts_are_the_node_modules_and_the_cli():
                for node in ast.parse(path.read_text(encoding='utf-8')).body)}
     assert set(node_modules) == set(NODES), 'node modules with a main(): {}'.format(node_modules)
     expected = {name: node_modules[name] + ':main' for name in NODES}
+    expected.update({'delay-lqr-' + name: node_modules[name] + ':main' for name in NODES})
     expected['delay-lqr'] = PACKAGE + '.cli:main'
     assert scripts == expected
 
 
-@pytest.mark.parametrize('name', sorted(NODES) + ['delay-lqr'])
+@pytest.mark.parametrize('name', sorted(NODES) + ['delay-lqr-' + n for n in NODES] + ['delay-lqr'])
 def test_console_script_target_runs_without_arguments(name):
     module, function = declared_scripts()[name].split(':')
     path = ROOT.joinpath(*module.split('.')).with_suffix('.py')

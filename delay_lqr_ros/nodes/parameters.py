@@ -8,7 +8,9 @@ with (or raises a ``ValueError`` whose message is the reason given to ``ros2 par
 ``python -m delay_lqr_ros.nodes.parameter_docs`` writes the reference from the specs.
 
 A double parameter also accepts an integer (``ros2 param set /delay delay 0`` sends integer
-0) and a double array an integer array; both are stored, described and dumped as doubles.
+0) and a double array an integer array, or numbers given as text (``[1e5, 1.0]``, which
+YAML 1.1 and so ``ros2 param set`` read as a string); all are stored, described and dumped
+as doubles.
 Every parameter is declared with ``dynamic_typing`` and its type checked here, so a value of
 any other type is refused with a reason that names the parameter (rclpy's own type check
 does not name it), and a refused value leaves the described type as it was.
@@ -154,6 +156,35 @@ def defaults(specs, setup=None):
             else spec.default for spec in specs}
 
 
+def numeric_text(value):
+    """Return the numbers of an array given as text, e.g. ``'[1e5, 1.0]'``, or None.
+
+    YAML 1.1 (what ``ros2 param set`` parses its value with) reads ``1e5`` as a string, so
+    ``ros2 param set /controller q "[1e5, 1e4, 1e3, 1.0, 1.0, 1.0]"`` sends a string (or a
+    string array); a double array parameter takes such text when every entry is a number.
+
+    Parameters
+    ----------
+    value : str or sequence of str
+
+    Returns
+    -------
+    list of float or None
+    """
+    if isinstance(value, str):
+        text = value.strip()
+        if not (text.startswith('[') and text.endswith(']')):
+            return None
+        entries = text[1:-1].split(',')
+    else:
+        entries = list(value)
+    try:
+        values = [float(str(entry).strip()) for entry in entries]
+    except ValueError:
+        return None
+    return values or None
+
+
 def _is_number(value):
     return isinstance(value, numbers.Real) and not isinstance(value, bool)
 
@@ -199,8 +230,10 @@ def coerce(spec, value):
     if spec.type in (DOUBLE_ARRAY, INTEGER_ARRAY):
         want = 'numbers' if spec.type == DOUBLE_ARRAY else 'integers'
         if isinstance(value, (str, bool)) or not hasattr(value, '__len__'):
+            hint = (f' {value!r} (write an array of numbers, e.g. [1.0e+5, 1.0] or '
+                    '[1e5, 1.0])' if isinstance(value, str) else '')
             raise ParameterError(
-                f'{spec.name}: expected an array of {want}, got {_type_name(value)}')
+                f'{spec.name}: expected an array of {want}, got {_type_name(value)}{hint}')
         entries = list(value)
         is_entry = _is_number if spec.type == DOUBLE_ARRAY else (
             lambda v: isinstance(v, numbers.Integral) and not isinstance(v, bool))
@@ -290,7 +323,13 @@ class ParameterSet:
         for parameter in parameters:
             spec = self._specs.get(parameter.name)
             given, wanted = _AS_DOUBLE.get(spec.type if spec else None, (None, None))
-            if given is not None and parameter.type_ == given:
+            numbers_in_text = (
+                spec is not None and spec.type == DOUBLE_ARRAY
+                and parameter.type_ in (Parameter.Type.STRING, Parameter.Type.STRING_ARRAY)
+                and numeric_text(parameter.value))
+            if numbers_in_text:
+                parameter = Parameter(parameter.name, wanted, numbers_in_text)
+            elif given is not None and parameter.type_ == given:
                 value = parameter.value
                 parameter = Parameter(
                     parameter.name, wanted,

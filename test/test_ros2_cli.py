@@ -1,0 +1,299 @@
+"""The real ``ros2`` command line, used as a user would: README commands, ros2 run, param, launch.
+
+Needs ``ros2`` on PATH (``shared/ros2-cli/install`` in a pip venv, or a sourced ROS 2) and the
+package in the ament index (a pip install with its data files, or a colcon install); skipped
+otherwise, and failing instead with ``DELAY_LQR_REQUIRE_ROS2_CLI=1`` (``.ci/run`` sets it in
+the stage that installs the CLI).  Every command goes through the ros2 daemon, stopped at the
+end.
+"""
+
+import json
+import os
+import pathlib
+import re
+import shutil
+import signal
+import subprocess
+import time
+
+import numpy as np
+import pytest
+import yaml
+
+from conftest import require_rclpy
+
+require_rclpy()
+
+from delay_lqr_ros.core.config import load_setup  # noqa: E402
+from delay_lqr_ros.core.ground_motion import episode_ground  # noqa: E402
+from delay_lqr_ros.core.lqr import design_gain  # noqa: E402
+from delay_lqr_ros.core.simulation import simulate  # noqa: E402
+from delay_lqr_ros.nodes.controller_params import CONTROLLER_SPECS  # noqa: E402
+from delay_lqr_ros.nodes.delay_params import DELAY_SPECS  # noqa: E402
+from delay_lqr_ros.nodes.parameters import LIVE  # noqa: E402
+from delay_lqr_ros.nodes.plant.params import PLANT_SPECS  # noqa: E402
+from delay_lqr_ros.nodes.recorder.files import BAG_DIR, SUMMARY_FILE  # noqa: E402
+from delay_lqr_ros.nodes.recorder.params import RECORDER_SPECS  # noqa: E402
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+PACKAGE = 'delay_lqr_ros'
+NODES = ('recorder', 'delay', 'controller', 'plant')
+REQUIRE = os.environ.get('DELAY_LQR_REQUIRE_ROS2_CLI') == '1'
+DURATION = 1.0
+DELAY = 0.159
+TIMEOUT = 120.0
+
+
+def _prefix(env):
+    if shutil.which('ros2', path=env.get('PATH')) is None:
+        return None, 'no ros2 command on PATH (shared/ros2-cli/install puts one in a venv)'
+    found = subprocess.run(['ros2', 'pkg', 'prefix', PACKAGE], env=env, capture_output=True,
+                           text=True, timeout=60)
+    if found.returncode != 0:
+        return None, f'ros2 pkg prefix {PACKAGE} failed: {found.stderr.strip()}'
+    return pathlib.Path(found.stdout.strip()), None
+
+
+@pytest.fixture(scope='module')
+def cli_env(tmp_path_factory):
+    """Return the environment of the CLI commands, with the daemon running; stop it after."""
+    from conftest import _subprocess_env
+
+    env = _subprocess_env()
+    env['ROS_LOG_DIR'] = str(tmp_path_factory.mktemp('ros_log'))
+    prefix, why = _prefix(env)
+    if prefix is None:
+        if REQUIRE:
+            pytest.fail('DELAY_LQR_REQUIRE_ROS2_CLI=1 but ' + why)
+        pytest.skip(why)
+    subprocess.run(['ros2', 'daemon', 'start'], env=env, capture_output=True, timeout=60)
+    env['DELAY_LQR_PREFIX'] = str(prefix)
+    try:
+        yield env
+    finally:
+        subprocess.run(['ros2', 'daemon', 'stop'], env=env, capture_output=True, timeout=60)
+
+
+def paper_yaml(env):
+    return pathlib.Path(env['DELAY_LQR_PREFIX']) / 'share' / PACKAGE / 'config' / 'paper.yaml'
+
+
+def ros2(env, *args, timeout=60):
+    return subprocess.run(['ros2', *args], env=env, capture_output=True, text=True,
+                          timeout=timeout)
+
+
+def start(command, env):
+    """Start a shell command line in a process group of its own."""
+    return subprocess.Popen(['bash', '-c', command], env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, start_new_session=True)
+
+
+def stop(processes, sig=signal.SIGINT, timeout=30):
+    """Signal each process group, return the outputs."""
+    for process in processes:
+        if process.poll() is None:
+            os.killpg(process.pid, sig)
+    outputs = []
+    for process in processes:
+        try:
+            outputs.append(process.communicate(timeout=timeout)[0])
+        except subprocess.TimeoutExpired:
+            os.killpg(process.pid, signal.SIGKILL)
+            outputs.append(process.communicate()[0] + '\n(killed)')
+    return outputs
+
+
+def wait_for_nodes(env, names, namespace='', timeout=60):
+    deadline = time.monotonic() + timeout
+    wanted = {f'{namespace}/{name}' for name in names}
+    while time.monotonic() < deadline:
+        listed = set(ros2(env, 'node', 'list').stdout.split())
+        if wanted <= listed:
+            return
+        time.sleep(0.5)
+    raise AssertionError(f'nodes {sorted(wanted - listed)} not listed within {timeout} s')
+
+
+def documented_commands():
+    """Return the ``ros2 ...`` command lines of the sh blocks of README.md and docs/nodes.md."""
+    commands = []
+    for page in (ROOT / 'README.md', ROOT / 'docs' / 'nodes.md'):
+        for block in re.findall(r'```sh\n(.*?)```', page.read_text(), flags=re.S):
+            for line in block.replace('\\\n', ' ').splitlines():
+                line = re.sub(r'\s+#.*$', '', line).strip()
+                if line.startswith(('ros2 ', 'P=')):
+                    commands.append(line)
+    return commands
+
+
+def test_documented_commands_succeed(cli_env, tmp_path):
+    commands = documented_commands()
+    variables = '; '.join(c for c in commands if c.startswith('P='))
+    runs = [c.rstrip('& ') for c in commands if c.startswith('ros2 run ')]
+    launches = [c for c in commands if c.startswith('ros2 launch ')]
+    others = [c for c in commands if c.startswith('ros2 ') and c not in runs + launches
+              and not c.rstrip().endswith('&')]
+    assert runs and launches and any(c.startswith('ros2 param set') for c in others)
+    env = {**cli_env, 'ROS_LOG_DIR': str(tmp_path / 'log')}
+    for launch in launches:
+        done = subprocess.run(['bash', '-c', f'{variables}; cd {tmp_path}; {launch}'], env=env,
+                              capture_output=True, text=True, timeout=TIMEOUT)
+        assert done.returncode == 0, (launch, done.stdout[-3000:], done.stderr[-3000:])
+        assert 'episode completed after 4000 samples' in done.stdout + done.stderr
+    nodes = [start(f'{variables}; {run}', env) for run in sorted(set(runs))]
+    try:
+        wait_for_nodes(env, NODES)
+        for command in others:
+            done = subprocess.run(['bash', '-c', f'{variables}; {command}'], env=env,
+                                  capture_output=True, text=True, timeout=60)
+            assert done.returncode == 0 and 'failed' not in done.stdout, (
+                command, done.stdout, done.stderr)
+    finally:
+        outputs = stop(nodes)
+    assert all(process.returncode == 0 for process in nodes), outputs
+
+
+@pytest.fixture(scope='module')
+def core_peaks():
+    setup = load_setup()
+    ground = episode_ground(setup.record, setup.pga_g, DURATION, setup.sample_period)
+    design = design_gain(setup.building, setup.sample_period, setup.q, setup.r, DELAY)
+    return simulate(setup.building, setup.sample_period, ground, design, DELAY).peaks()
+
+
+def run_episode_with(env, out, params_files, extra=''):
+    """ros2 run the four nodes (any order), each exiting at the episode end; the summary."""
+    files = ' '.join(f'--params-file {f}' for f in params_files)
+    args = (f'--ros-args {files} -p exit_on_episode_end:=true -p wait_for_recorder:=true '
+            f'{extra}')
+    processes = [start(f'ros2 run {PACKAGE} {name} {args}', env) for name in NODES]
+    deadline = time.monotonic() + TIMEOUT
+    while time.monotonic() < deadline and any(p.poll() is None for p in processes):
+        time.sleep(0.2)
+    outputs = stop(processes)
+    assert [p.returncode for p in processes] == [0] * 4, outputs
+    assert (out / BAG_DIR / 'metadata.yaml').is_file()
+    return json.loads((out / SUMMARY_FILE).read_text())
+
+
+def episode_file(path, out):
+    path.write_text(yaml.safe_dump({
+        '/**/plant': {'ros__parameters': {'duration': DURATION}},
+        '/**/controller': {'ros__parameters': {'design_delay': DELAY}},
+        '/**/delay': {'ros__parameters': {'delay': DELAY}},
+        '/**/recorder': {'ros__parameters': {'output_dir': str(out)}}}))
+    return path
+
+
+def test_ros2_run_episode_and_param_dump_round_trip(cli_env, tmp_path, core_peaks):
+    out = tmp_path / 'first'
+    summary = run_episode_with(cli_env, out, [paper_yaml(cli_env),
+                                              episode_file(tmp_path / 'e.yaml', out)])
+    assert summary['samples'] == 500 and summary['reason'] == 'completed'
+    np.testing.assert_allclose(summary['drift_m'], core_peaks['drift_m'], rtol=1e-9)
+    np.testing.assert_allclose(summary['accel_m_s2'], core_peaks['accel_m_s2'], rtol=1e-9)
+    assert summary['force_N'] == pytest.approx(core_peaks['force_N'], rel=1e-9)
+    # ros2 param dump of running nodes, as their params files, gives the same episode.
+    dumped = []
+    nodes = [start(f'ros2 run {PACKAGE} {name} --ros-args --params-file {paper_yaml(cli_env)} '
+                   f'--params-file {tmp_path / "e.yaml"} -p wait_for_recorder:=true '
+                   '-p startup_timeout:=0.0', cli_env) for name in NODES]
+    try:
+        wait_for_nodes(cli_env, NODES)
+        for name in NODES:
+            done = ros2(cli_env, 'param', 'dump', f'/{name}')
+            assert done.returncode == 0, done.stderr
+            dumped.append(tmp_path / f'{name}.yaml')
+            dumped[-1].write_text(done.stdout)
+    finally:
+        stop(nodes)
+    second = tmp_path / 'second'
+    sections = [yaml.safe_load(path.read_text()) for path in dumped]
+    recorder = next(doc for doc in sections if '/recorder' in doc)
+    recorder['/recorder']['ros__parameters']['output_dir'] = str(second)
+    (tmp_path / 'recorder.yaml').write_text(yaml.safe_dump(recorder))
+    assert run_episode_with(cli_env, second, dumped, '-p startup_timeout:=30.0') == summary
+
+
+class Refused(str):
+    """A piece of the reason a refused value must be given."""
+
+
+# What a person types for each live parameter, and what it must do: the value read back, or
+# (Refused) a piece of the reason of the refusal.
+TYPED = {
+    'controller': [('design_delay', '0.16', 0.16), ('design_delay', '0', 0.0),
+                   ('design_delay', '5', Refused('expected at most max_design_delay')),
+                   ('q', '[1.0e+5, 1.0e+4, 1.0e+3, 1.0, 1.0, 1.0]',
+                    [1e5, 1e4, 1e3, 1.0, 1.0, 1.0]),
+                   ('q', '[1e5, 1e4, 1e3, 2.0, 2.0, 2.0]', [1e5, 1e4, 1e3, 2.0, 2.0, 2.0]),
+                   ('q', '[1.0, 2.0]', Refused('expected 6 diagonal entries')),
+                   ('q', 'abc', Refused('expected an array of numbers')),
+                   ('r', '[1.0e-10]', [1e-10]), ('r', '[2e-10]', [2e-10]),
+                   ('enabled', 'false', False), ('enabled', 'true', True),
+                   ('enabled', 'yes please', Refused('expected a bool')),
+                   ('gain_method', 'dare', 'dare'), ('gain_method', 'predictor', 'predictor'),
+                   ('gain_method', 'magic', Refused('expected one of'))],
+    'delay': [('delay', '0.16', 0.16), ('delay', '0', 0.0), ('delay', '-1', Refused('delay:'))],
+    'plant': [('force_limit', '5000', 5000.0), ('force_limit', '0', 0.0),
+              ('force_limit', '-1', Refused('force_limit:')),
+              ('clock_period', '0', 0.0), ('clock_period', '0.01', 0.01),
+              ('startup_timeout', '30', 30.0), ('peer_timeout', '5.0', 5.0),
+              ('watchdog_timeout', '0.1', 0.1), ('watchdog_timeout', '0', Refused('watchdog_timeout')),
+              ('watchdog_action', 'hold', 'hold'), ('watchdog_action', 'zero', 'zero')],
+    'recorder': [],
+}
+
+
+def test_typed_values_cover_every_live_parameter():
+    live = {node: {s.name for s in specs if s.change == LIVE} for node, specs in (
+        ('plant', PLANT_SPECS), ('controller', CONTROLLER_SPECS), ('delay', DELAY_SPECS),
+        ('recorder', RECORDER_SPECS))}
+    assert {node: {name for name, _, _ in rows} for node, rows in TYPED.items()} == live
+
+
+def read_back(text):
+    """Return the value printed by ``ros2 param get``."""
+    kind, _, value = text.strip().partition(' is: ')
+    if ' values are: ' in text:
+        value = text.split(' values are: ', 1)[1]
+    return yaml.safe_load(value) if not kind.startswith('String') else value
+
+
+def test_param_set_as_typed_then_get(cli_env):
+    nodes = [start(f'ros2 run {PACKAGE} {name} --ros-args --params-file {paper_yaml(cli_env)} '
+                   '-p startup_timeout:=0.0', cli_env) for name in TYPED]
+    try:
+        wait_for_nodes(cli_env, TYPED)
+        for node, rows in TYPED.items():
+            for name, typed, expected in rows:
+                done = ros2(cli_env, 'param', 'set', f'/{node}', name, typed)
+                said = done.stdout + done.stderr
+                got = read_back(ros2(cli_env, 'param', 'get', f'/{node}', name).stdout)
+                if isinstance(expected, Refused):
+                    assert 'Setting parameter failed' in said and expected in said, (
+                        node, name, typed, said)
+                    continue
+                assert 'Set parameter successful' in said, (node, name, typed, said)
+                if isinstance(expected, float):
+                    assert got == pytest.approx(expected), (node, name, typed)
+                else:
+                    assert got == expected, (node, name, typed)
+    finally:
+        outputs = stop(nodes, sig=signal.SIGTERM)
+    # SIGTERM to each process group (ros2 run and its node) stops the node cleanly.
+    assert all('Traceback' not in output for output in outputs), outputs
+
+
+def test_namespaced_node_warns_about_a_node_targeted_override(cli_env):
+    node = start(f'ros2 run {PACKAGE} delay --ros-args --params-file {paper_yaml(cli_env)} '
+                 '-r __ns:=/rig1 -p delay:delay:=0.2 -p delay:=0.3', cli_env)
+    try:
+        wait_for_nodes(cli_env, ['delay'], namespace='/rig1')
+        got = read_back(ros2(cli_env, 'param', 'get', '/rig1/delay', 'delay').stdout)
+    finally:
+        [output] = stop([node])
+    assert got == 0.0
+    assert '-p delay:delay:=0.2 matches no node' in output, output
+    assert "-p delay:=0.3 is overridden by the section '/**/delay'" in output, output
