@@ -242,7 +242,7 @@ TYPED = {
               ('startup_timeout', '30', 30.0), ('peer_timeout', '5.0', 5.0),
               ('watchdog_timeout', '0.1', 0.1), ('watchdog_timeout', '0', Refused('watchdog_timeout')),
               ('watchdog_action', 'hold', 'hold'), ('watchdog_action', 'zero', 'zero')],
-    'recorder': [],
+    'recorder': [('output_dir', 'results', 'results'), ('output_dir', "''", '')],
 }
 
 
@@ -257,7 +257,9 @@ def read_back(text):
     """Return the value printed by ``ros2 param get``."""
     kind, _, value = text.strip().partition(' is: ')
     if ' values are: ' in text:
-        value = text.split(' values are: ', 1)[1]
+        kind, value = text.strip().split(' values are: ', 1)
+    if kind.startswith('Double'):
+        return json.loads(value)  # YAML 1.1 would read 1e-10 as a string
     return yaml.safe_load(value) if not kind.startswith('String') else value
 
 
