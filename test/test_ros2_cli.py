@@ -240,7 +240,8 @@ TYPED = {
               ('force_limit', '-1', Refused('force_limit:')),
               ('clock_period', '0', 0.0), ('clock_period', '0.01', 0.01),
               ('startup_timeout', '30', 30.0), ('peer_timeout', '5.0', 5.0),
-              ('watchdog_timeout', '0.1', 0.1), ('watchdog_timeout', '0', Refused('watchdog_timeout')),
+              ('watchdog_timeout', '0.1', 0.1),
+              ('watchdog_timeout', '0', Refused('watchdog_timeout')),
               ('watchdog_action', 'hold', 'hold'), ('watchdog_action', 'zero', 'zero')],
     'recorder': [('output_dir', 'results', 'results'), ('output_dir', "''", '')],
 }

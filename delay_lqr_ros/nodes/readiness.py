@@ -93,7 +93,7 @@ class PeerTable:
             self._logger.warning(f'{topics.PEER_READY}: unreadable {msg.data!r} ({error!r})')
 
     def ready(self, name):
-        """Return True if the peer named ``name`` said it is ready (its last word)."""
+        """Return True if the peer called ``name`` said last that it is ready."""
         return self._status.get(name, (False, ()))[0]
 
     def heard(self, name):
