@@ -21,6 +21,7 @@ import datetime
 import json
 import os
 import pathlib
+import random
 import signal
 import subprocess
 import sys
@@ -52,6 +53,7 @@ COLCON_PREFIX = os.environ.get('DELAY_LQR_COLCON_PREFIX')
 DURATION = 1.0
 DELAY = 0.159
 TIMEOUT = 90.0
+START_ORDER_TRIALS = int(os.environ.get('DELAY_LQR_START_ORDER_TRIALS') or 3)
 LOOP_TOPICS = ('state', 'floor_acceleration', 'ground_acceleration', 'actuator_command',
                'applied_force')
 
@@ -192,3 +194,40 @@ def test_colcon_executables(tmp_path, subprocess_env, reference):
                         prefix / 'share' / PACKAGE / 'config' / 'paper.yaml',
                         without_source_tree(subprocess_env), tmp_path / 'out')
     check_episode(summary, tmp_path / 'out', reference)
+
+
+def test_any_start_order_with_gaps_runs_the_same_episode(tmp_path, subprocess_env):
+    """Seeded random start orders, with random gaps: complete, identical episodes.
+
+    20 in CI's colcon stage (``DELAY_LQR_START_ORDER_TRIALS=20``), 3 by default (each costs
+    about 10 s of four process start-ups).
+    """
+    rng = random.Random(14)
+    env = dict(subprocess_env)
+    env['PYTHONPATH'] = os.pathsep.join(filter(None, [str(ROOT), env.get('PYTHONPATH')]))
+    summaries = []
+    for trial in range(START_ORDER_TRIALS):
+        out = tmp_path / str(trial)
+        order = rng.sample(NODES, len(NODES))
+        gaps = [rng.uniform(0.0, 1.5) for _ in order]
+        ros_args = ['--ros-args', '--params-file', str(default_config_path()),
+                    '-p', 'wait_for_recorder:=true', '-p', 'exit_on_episode_end:=true',
+                    '-p', 'plant:duration:=0.2', '-p', 'plant:startup_delay:=0.0',
+                    '-p', f'controller:design_delay:={DELAY}', '-p', f'delay:delay:={DELAY}',
+                    '-p', f'recorder:output_dir:={out}']
+        processes = {}
+        for name, gap in zip(order, gaps):
+            time.sleep(gap)
+            processes[name] = subprocess.Popen(
+                [sys.executable, '-m', f'{PACKAGE}.nodes.{name}'] + ros_args, env=env,
+                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        logs = {name: stopped_output(p, timeout=TIMEOUT) for name, p in processes.items()}
+        report = f'order {order}, gaps {gaps}:\n' + '\n'.join(
+            f'--- {name} (exit status {p.returncode}):\n{logs[name]}'
+            for name, p in processes.items())
+        assert {name: stop_status(p.returncode, logs[name]) for name, p in processes.items()} == (
+            dict.fromkeys(NODES, 0)), report
+        summary = json.loads((out / SUMMARY_FILE).read_text())
+        assert summary['samples'] == 100 and summary['reason'] == 'completed', report
+        summaries.append(summary)
+    assert all(summary == summaries[0] for summary in summaries)

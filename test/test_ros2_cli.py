@@ -158,7 +158,7 @@ def test_documented_commands_succeed(cli_env, tmp_path):
 def core_peaks():
     setup = load_setup()
     ground = episode_ground(setup.record, setup.pga_g, DURATION, setup.sample_period)
-    design = design_gain(setup.building, setup.sample_period, setup.q, setup.r, DELAY)
+    design = design_gain(setup.building, setup.sample_period, setup.Q, setup.R, DELAY)
     return simulate(setup.building, setup.sample_period, ground, design, DELAY).peaks()
 
 

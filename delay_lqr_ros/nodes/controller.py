@@ -59,7 +59,8 @@ class ControllerNode(Node):
         self._readiness = Readiness(self, (
             (topics.STATE, lambda: self._state_sub.get_publisher_count() >= 1),
             (topics.ACTUATOR_COMMAND,
-             lambda: all_matched(self._command_pub, self, topics.ACTUATOR_COMMAND))))
+             lambda: all_matched(self._command_pub, self, topics.ACTUATOR_COMMAND))),
+            {topics.ACTUATOR_COMMAND: self._command_pub})
 
     @property
     def dropped(self):

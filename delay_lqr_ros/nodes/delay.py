@@ -79,7 +79,8 @@ class DelayNode(Node):
         self._readiness = Readiness(self, (
             (topics.ACTUATOR_COMMAND, lambda: self._command_sub.get_publisher_count() >= 1),
             (topics.APPLIED_FORCE,
-             lambda: all_matched(self._applied_pub, self, topics.APPLIED_FORCE))))
+             lambda: all_matched(self._applied_pub, self, topics.APPLIED_FORCE))),
+            {topics.APPLIED_FORCE: self._applied_pub})
 
     @property
     def delay(self):

@@ -42,7 +42,11 @@ def all_matched(publisher, node, topic, least=1):
 
 
 class Readiness:
-    """Publishes ``{"node", "ready", "missing"}`` on ``peer_ready`` whenever it changes.
+    """Publishes ``{"node", "ready", "missing", "matched"}`` on ``peer_ready`` on each change.
+
+    ``matched`` maps each topic the node publishes to its matched subscriptions, so that
+    the plant can ask for the recorder's too (a peer does not know whether the plant
+    waits for a recorder).
 
     Parameters
     ----------
@@ -50,11 +54,14 @@ class Readiness:
     checks : sequence of (str, callable)
         ``(what, matched)``: ``matched()`` is True once that endpoint is matched; ``what``
         names it in ``missing`` (e.g. ``'state'``).
+    publishers : dict, optional
+        Topic -> the node's publisher on it, whose matched count goes into ``matched``.
     """
 
-    def __init__(self, node, checks):
+    def __init__(self, node, checks, publishers=None):
         self._node = node
         self._checks = tuple(checks)
+        self._publishers = dict(publishers or {})
         self._missing = None
         self._pub = node.create_publisher(String, topics.PEER_READY, topics.LATCHED_QOS)
         self._timer = node.create_timer(
@@ -62,11 +69,13 @@ class Readiness:
 
     def _poll(self):
         missing = [what for what, matched in self._checks if not matched()]
-        if missing == self._missing:
+        counts = {topic: pub.get_subscription_count() for topic, pub in self._publishers.items()}
+        if (missing, counts) == self._missing:
             return
-        self._missing = missing
+        self._missing = (missing, counts)
         self._pub.publish(String(data=json.dumps(
-            {'node': self._node.get_name(), 'ready': not missing, 'missing': missing})))
+            {'node': self._node.get_name(), 'ready': not missing, 'missing': missing,
+             'matched': counts})))
 
 
 class PeerTable:
@@ -88,13 +97,27 @@ class PeerTable:
         try:
             status = json.loads(msg.data)
             self._status[str(status['node'])] = (bool(status['ready']),
-                                                 list(status.get('missing', ())))
+                                                 list(status.get('missing', ())),
+                                                 dict(status.get('matched', {})))
         except (ValueError, TypeError, KeyError) as error:
             self._logger.warning(f'{topics.PEER_READY}: unreadable {msg.data!r} ({error!r})')
 
-    def ready(self, name):
-        """Return True if the peer called ``name`` said last that it is ready."""
-        return self._status.get(name, (False, ()))[0]
+    def ready(self, name, least=None):
+        """Return True if the peer called ``name`` said last that it is ready.
+
+        Parameters
+        ----------
+        name : str
+        least : dict, optional
+            Topic -> the fewest matched subscriptions of the peer's publisher on it.
+
+        Returns
+        -------
+        bool
+        """
+        ready, _, matched = self._status.get(name, (False, (), {}))
+        return ready and all(matched.get(topic, 0) >= count
+                             for topic, count in (least or {}).items())
 
     def heard(self, name):
         """Return True if the peer named ``name`` has said anything."""
@@ -102,4 +125,4 @@ class PeerTable:
 
     def missing(self, name):
         """Return the endpoints the peer ``name`` last said were not matched."""
-        return self._status.get(name, (False, ()))[1]
+        return self._status.get(name, (False, (), {}))[1]

@@ -127,7 +127,9 @@ class PlantNode(Node):
         matched = (
             all_matched(self._state_pub, self, topics.STATE, 1 + recorder)
             and self._force_sub.get_publisher_count() >= 1
-            and all(self._peers.ready(name) for name in self._waited_peers()))
+            and self._peers.ready('controller', {topics.ACTUATOR_COMMAND: 1 + recorder})
+            and self._peers.ready('delay', {topics.APPLIED_FORCE: 1 + recorder})
+            and (not recorder or self._peers.ready('recorder')))
         if recorder:
             matched = (matched
                        and all_matched(self._accel_pub, self, topics.FLOOR_ACCELERATION)
