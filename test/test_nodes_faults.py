@@ -284,8 +284,9 @@ def test_a_flood_of_forces_leaves_the_plant_queue_at_its_bound(ros_context, benc
     peer.create_publisher(JointState, 'actuator_command', 1)
     peer.create_publisher(JointState, 'applied_force', 1)
     ready = peer.create_publisher(String, topics.PEER_READY, topics.LATCHED_QOS)
-    for name in ('controller', 'delay'):  # the start-up handshake (nodes.readiness)
-        ready.publish(String(data=json.dumps({'node': name, 'ready': True})))
+    for name, topic in (('controller', 'actuator_command'), ('delay', 'applied_force')):
+        ready.publish(String(data=json.dumps(  # the start-up handshake (nodes.readiness)
+            {'node': name, 'ready': True, 'matched': {topic: 1}})))
     assert spin_until(executor, lambda: bool(started))
     [receive] = [s.callback for s in plant.subscriptions if s.topic_name.endswith('applied_force')]
     capfd.readouterr()

@@ -13,6 +13,7 @@ from pathlib import Path
 import re
 import subprocess
 import sys
+import sysconfig
 import xml.etree.ElementTree as ElementTree
 
 import pytest
@@ -35,6 +36,7 @@ import sysconfig
 
 try:
     import delay_lqr_ros
+    from delay_lqr_ros.core.config import default_config_path
     dist = importlib.metadata.distribution('delay_lqr_ros')
 except ImportError as error:
     print(json.dumps({'missing': repr(error)}))
@@ -51,6 +53,8 @@ print(json.dumps({
                    for name, value in scripts.items()},
     'resources': {name: files.joinpath(name).is_file() for name in sys.argv[1:]},
     'scripts_dir': sysconfig.get_path('scripts'),
+    'configs': {name: str(default_config_path(name).resolve())
+                for name in ('paper.yaml', 'rig.yaml')},
 }))
 """
 
@@ -281,3 +285,20 @@ def test_colcon_install_has_the_ros_layout():
     configs = {path.name for path in (ROOT / 'config').glob('*.yaml')}
     assert {'paper.yaml', 'rig.yaml'} <= configs
     assert {path.name for path in (share / 'config').glob('*.yaml')} == configs
+
+
+def test_installed_package_finds_its_parameter_files(installed):
+    prefix = Path(COLCON_PREFIX) if COLCON_PREFIX else Path(sysconfig.get_path('data'))
+    assert installed['configs'] == {
+        name: str((prefix / 'share' / PACKAGE / 'config' / name).resolve())
+        for name in ('paper.yaml', 'rig.yaml')}
+
+
+def test_source_tree_finds_its_parameter_files():
+    from delay_lqr_ros.core import config
+
+    if not Path(config.__file__).resolve().is_relative_to(ROOT):
+        pytest.skip(f'{PACKAGE} is imported from {config.__file__}, not the source tree')
+    assert config.default_config_path() == ROOT / 'config' / 'paper.yaml'
+    assert config.default_config_path('rig.yaml') == ROOT / 'config' / 'rig.yaml'
+    assert config.load_setup().sample_period == 0.002

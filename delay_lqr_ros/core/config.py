@@ -62,8 +62,8 @@ def config_dirs():
     ``<prefix>/share/delay_lqr_ros/config/`` by colcon and by pip (data files).  From a
     source tree or an editable install that is ``config/`` beside the package; from an
     install, ``share/delay_lqr_ros/config`` of the prefix the package was imported from
-    (found by walking up from this module: ``<prefix>/lib/pythonX.Y/site-packages/...``),
-    then that of the running Python's prefix and of the ament index.
+    (found by walking up from this module: ``<prefix>/lib/pythonX.Y/site-packages/...``;
+    the ament index gives the same prefix), then that of the running Python's prefix.
 
     Yields
     ------
@@ -76,11 +76,6 @@ def config_dirs():
     share = pathlib.Path('share', PACKAGE, 'config')
     yield from (parent / share for parent in here.parents[3:])
     yield pathlib.Path(sysconfig.get_path('data')) / share
-    try:
-        from ament_index_python.packages import get_package_share_directory
-        yield pathlib.Path(get_package_share_directory(PACKAGE)) / 'config'
-    except (ImportError, LookupError, OSError):
-        pass  # no ament index, or it does not know the package
 
 
 def default_config_path(name: str = DEFAULT_CONFIG) -> pathlib.Path:
