@@ -14,7 +14,7 @@
     actuator_stories: [1]           # 1-based story of each actuator
 /**/plant:
   ros__parameters:
-    record: elcentro_1940_ns        # bundled name, or a .AT2 / .csv file path
+    record: elcentro_1940_ns_caltech  # bundled name, or a .AT2 / .csv file path
     pga_g: 0.12                     # peak ground acceleration over the episode, in g
     duration: 8.0                   # s
     force_limit: 10000.0            # N, the actuator's limit
