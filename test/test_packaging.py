@@ -13,6 +13,7 @@ from pathlib import Path
 import re
 import subprocess
 import sys
+import sysconfig
 import xml.etree.ElementTree as ElementTree
 
 import pytest
@@ -36,6 +37,7 @@ import sysconfig
 
 try:
     import delay_lqr_ros
+    from delay_lqr_ros.core.config import default_config_path
     dist = importlib.metadata.distribution('delay_lqr_ros')
 except ImportError as error:
     print(json.dumps({'missing': repr(error)}))
@@ -52,19 +54,20 @@ print(json.dumps({
                    for name, value in scripts.items()},
     'resources': {name: files.joinpath(name).is_file() for name in sys.argv[1:]},
     'scripts_dir': sysconfig.get_path('scripts'),
+    'configs': {name: str(default_config_path(name).resolve())
+                for name in ('paper.yaml', 'rig.yaml')},
 }))
 """
 
 
 def bundled_resources():
-    """Package-relative names of the data and parameter files the package must carry."""
+    """Package-relative names of the data files the package must carry."""
     package_dir = ROOT / PACKAGE
     found = {path.relative_to(package_dir).as_posix()
-             for pattern in ('data/*.csv', 'data/*.md', 'config/*.yaml')
+             for pattern in ('data/*.csv', 'data/*.md')
              for path in package_dir.glob(pattern)}
     return sorted(found | {'data/elcentro_1940_ns_caltech.csv',
-                           'data/elcentro_1940_ns_chopra.csv', 'data/README.md',
-                           'config/paper.yaml'})
+                           'data/elcentro_1940_ns_chopra.csv', 'data/README.md'})
 
 
 def setup_keywords():
@@ -154,11 +157,12 @@ def test_console_scripts_are_the_node_modules_and_the_cli():
                for node in ast.parse(path.read_text(encoding='utf-8')).body)}
     assert set(node_modules) == set(NODES), 'node modules with a main(): {}'.format(node_modules)
     expected = {name: node_modules[name] + ':main' for name in NODES}
+    expected.update({'delay-lqr-' + name: node_modules[name] + ':main' for name in NODES})
     expected['delay-lqr'] = PACKAGE + '.cli:main'
     assert scripts == expected
 
 
-@pytest.mark.parametrize('name', sorted(NODES) + ['delay-lqr'])
+@pytest.mark.parametrize('name', sorted(NODES) + ['delay-lqr-' + n for n in NODES] + ['delay-lqr'])
 def test_console_script_target_runs_without_arguments(name):
     module, function = declared_scripts()[name].split(':')
     path = ROOT.joinpath(*module.split('.')).with_suffix('.py')
@@ -279,6 +283,23 @@ def test_colcon_install_has_the_ros_layout():
     assert marker.is_file(), 'ament index marker {} missing'.format(marker)
     share = prefix / 'share' / PACKAGE
     assert (share / 'package.xml').read_bytes() == (ROOT / 'package.xml').read_bytes()
-    configs = {path.name for path in (ROOT / PACKAGE / 'config').glob('*.yaml')}
-    assert 'paper.yaml' in configs
+    configs = {path.name for path in (ROOT / 'config').glob('*.yaml')}
+    assert {'paper.yaml', 'rig.yaml'} <= configs
     assert {path.name for path in (share / 'config').glob('*.yaml')} == configs
+
+
+def test_installed_package_finds_its_parameter_files(installed):
+    prefix = Path(COLCON_PREFIX) if COLCON_PREFIX else Path(sysconfig.get_path('data'))
+    assert installed['configs'] == {
+        name: str((prefix / 'share' / PACKAGE / 'config' / name).resolve())
+        for name in ('paper.yaml', 'rig.yaml')}
+
+
+def test_source_tree_finds_its_parameter_files():
+    from delay_lqr_ros.core import config
+
+    if not Path(config.__file__).resolve().is_relative_to(ROOT):
+        pytest.skip(f'{PACKAGE} is imported from {config.__file__}, not the source tree')
+    assert config.default_config_path() == ROOT / 'config' / 'paper.yaml'
+    assert config.default_config_path('rig.yaml') == ROOT / 'config' / 'rig.yaml'
+    assert config.load_setup().sample_period == 0.002

@@ -51,6 +51,7 @@ from .faults import InputGuard
 from .messages import read_state
 from .controller_params import check_controller, CONTROLLER_SPECS, DESIGN_PARAMETERS
 from .parameters import ParameterSet
+from .readiness import all_matched, Readiness
 from .wire import force_format, state_format
 from ..core.controller import ControlLawError, DelayCompensatedLaw
 from ..core.lqr import Design, METHODS
@@ -78,6 +79,11 @@ class ControllerNode(Node):
             'enabled': self._active.enabled})
         self._end_sub = self.create_subscription(
             String, topics.EPISODE_END, self._on_end, topics.LATCHED_QOS)
+        self._readiness = Readiness(self, (
+            (topics.STATE, lambda: self._state_sub.get_publisher_count() >= 1),
+            (topics.ACTUATOR_COMMAND,
+             lambda: all_matched(self._command_pub, self, topics.ACTUATOR_COMMAND))),
+            {topics.ACTUATOR_COMMAND: self._command_pub})
 
     @property
     def dropped(self):

@@ -42,6 +42,7 @@ from .messages import read_force
 from .common_params import REALTIME
 from .delay_params import check_delay, DELAY_SPECS
 from .parameters import ParameterSet
+from .readiness import all_matched, Readiness
 from .schedule import ReleaseQueue
 from .wire import force_format
 from ..core.discretization import decompose_delay
@@ -89,6 +90,11 @@ class DelayNode(Node):
         self._read, self._clipped = read_forwarded, clipped
         self._command_sub = self.create_subscription(
             JointState, topics.ACTUATOR_COMMAND, self._on_command, topics.LOOP_QOS, raw=True)
+        self._readiness = Readiness(self, (
+            (topics.ACTUATOR_COMMAND, lambda: self._command_sub.get_publisher_count() >= 1),
+            (topics.APPLIED_FORCE,
+             lambda: all_matched(self._applied_pub, self, topics.APPLIED_FORCE))),
+            {topics.APPLIED_FORCE: self._applied_pub})
         self._health = Health(self, self._guard, lambda: {
             'queue_depth': len(self._queue) if self._queue is not None else 0,
             'mode': self._config.mode})
