@@ -165,13 +165,14 @@ def test_a_flood_of_commands_for_10_s_and_the_recorder_still_writes_its_files(
                     peak[name] = max(peak[name], rss_kb(process.pid))
             time.sleep(0.5)
         flood_log = flooder.communicate()[0]
-        assert wait_for((out / SUMMARY_FILE).exists, {})
+        written = wait_for((out / SUMMARY_FILE).exists, {})
         time.sleep(0.5)
     finally:
         if flooder is not None and flooder.poll() is None:
             flooder.kill()
             flooder.communicate()
         logs = stop(processes)
+    assert written, '\n'.join(f'=== {name}\n{log[-2500:]}' for name, log in logs.items())
     assert 'sent' in flood_log, flood_log
     growth = {name: peak[name] - before[name] for name in NODES}
     assert all(kb < RSS_GROWTH_BOUND_KB for kb in growth.values()), (growth, logs)

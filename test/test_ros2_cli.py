@@ -234,7 +234,10 @@ TYPED = {
                    ('enabled', 'false', False), ('enabled', 'true', True),
                    ('enabled', 'yes please', Refused('expected a bool')),
                    ('gain_method', 'dare', 'dare'), ('gain_method', 'predictor', 'predictor'),
-                   ('gain_method', 'magic', Refused('expected one of'))],
+                   ('gain_method', 'magic', Refused('expected one of')),
+                   ('max_drift', '0.5', 0.5), ('max_drift', '1', 1.0),
+                   ('max_drift', '0', Refused('max_drift')),
+                   ('max_drift_velocity', '100', 100.0)],
     'delay': [('delay', '0.16', 0.16), ('delay', '0', 0.0),
               ('delay', '-1', Refused('out of range'))],
     'plant': [('force_limit', '5000', 5000.0), ('force_limit', '0', 0.0),
@@ -244,7 +247,9 @@ TYPED = {
               ('watchdog_timeout', '0.1', 0.1),
               ('watchdog_timeout', '0', Refused('watchdog_timeout')),
               ('watchdog_action', 'hold', 'hold'), ('watchdog_action', 'zero', 'zero')],
-    'recorder': [('output_dir', 'results', 'results'), ('output_dir', "''", '')],
+    'recorder': [('output_dir', 'results', 'results'), ('output_dir', "''", ''),
+                 ('finish_timeout', '3', 3.0), ('finish_timeout', '0', Refused('finish_timeout')),
+                 ('silence_timeout', '20.5', 20.5)],
 }
 
 

@@ -179,9 +179,10 @@ class InputGuard:
                         f'{topic}: stamp {stamp} ns is more than {step} ns from '
                         f'the last one ({last} ns)'))
                     return False
-                self._logger.warning(
-                    f'{topic}: the stamps moved from {last} ns to {candidate} ns and {stamp} ns: '
-                    're-synchronised')
+                # Throttled: two interleaved streams (a flood) re-synchronise every message.
+                self._warn_throttled(
+                    lambda: f'{topic}: the stamps moved from {last} ns to {candidate} ns and '
+                            f'{stamp} ns: re-synchronised')
                 del self._candidate[topic]
                 return True
             self._candidate.pop(topic, None)
@@ -284,9 +285,12 @@ class InputGuard:
         if first:
             self._logger.warning(f'{detail}: dropped ({reason}; repeats are counted and logged '
                                  f'at most every {THROTTLE:g} s)')
-            return
+        else:
+            self._warn_throttled(lambda: f'{detail}: dropped; dropped so far: {self.dropped}')
+
+    def _warn_throttled(self, message):
+        """Log ``message()`` unless this guard logged less than THROTTLE s ago."""
         now = time.monotonic()
         if now >= self._next_log:
             self._next_log = now + THROTTLE
-            self._logger.warning(f'{detail}: dropped; dropped so far: {self.dropped}',
-                                 throttle_duration_sec=THROTTLE)
+            self._logger.warning(message(), throttle_duration_sec=THROTTLE)
