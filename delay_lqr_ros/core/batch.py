@@ -213,31 +213,60 @@ def simulate_many(building: ShearBuilding, sample_period: float, ground, designs
         The peaks of each case, as ``simulate(...).peaks()``: ``drift_m``,
         ``accel_m_s2`` (per story), ``force_N``, ``stable``.
     """
+    metrics = simulate_cases(building, sample_period, ground, designs, delays, force_limit,
+                             progress)
+    results = []
+    for c, recorded in enumerate(metrics['samples']):
+        rows = slice(c, c + 1 if recorded else c)
+        results.append(peaks(metrics['drift_m'][rows], metrics['accel_m_s2'][rows],
+                             metrics['force_N'][rows], metrics['stable'][c]))
+    return results
+
+
+def simulate_cases(building, sample_period, ground, designs, delays, force_limit=0.0,
+                   progress=None):
+    """Simulate many cases under one ground motion; return every case's metrics as arrays.
+
+    Parameters are those of :func:`simulate_many`.
+
+    Returns
+    -------
+    dict of ndarray
+        ``drift_m``, ``accel_m_s2`` (C, n): peak |drift| [m] and |absolute
+        acceleration| [m/s^2] per story; ``rms_drift_m`` (C, n): root mean
+        square drift over the samples recorded; ``force_N``, ``applied_N``
+        (C,): peak |command| and peak |force reaching the structure| [N];
+        ``samples`` (C,): samples recorded (N unless the case diverged);
+        ``spectral_radius`` (C,): of the closed loop (0 without control);
+        ``stable`` (C,): not diverged and spectral radius < 1.
+    """
     designs, delays = _cases(designs, delays)
     ground = np.asarray(ground, dtype=float)
     n_samples = ground.size - 1
     with blas_single_threaded():
-        maxima, recorded = _run(building, sample_period, ground, designs, delays, force_limit,
-                                progress)
+        maxima, squares, recorded = _run(building, sample_period, ground, designs, delays,
+                                         force_limit, progress)
         rho = np.zeros(len(designs))
         for c, (design, delay) in enumerate(zip(designs, delays)):
             if design is not None:
                 rho[c] = spectral_radius(building, sample_period, design, delay)
             if progress is not None:
                 progress(1)
-    results = []
-    for c, design in enumerate(designs):
-        rows = slice(c, c + 1 if recorded[c] else c)
-        stable = recorded[c] == n_samples and (design is None or rho[c] < 1.0)
-        results.append(peaks(*(m[rows] for m in maxima), stable))
-    return results
+    return {
+        'drift_m': maxima[0], 'accel_m_s2': maxima[1],
+        'rms_drift_m': np.sqrt(squares / np.maximum(recorded, 1)[:, None]),
+        'force_N': maxima[2].max(axis=1), 'applied_N': maxima[3].max(axis=1),
+        'samples': recorded, 'spectral_radius': rho,
+        'stable': (recorded == n_samples) & (rho < 1.0),
+    }
 
 
 def _run(building, sample_period, ground, designs, delays, force_limit, progress):
-    """Run the sample loop; return the peak |drift|, |accel|, |U| and the samples recorded.
+    """Run the sample loop; return the peaks, sums of squared drifts and samples recorded.
 
-    The peaks have shapes (C, n), (C, n), (C, r); a case that diverges at
-    sample k has k samples recorded and leaves the batch.
+    The peaks are those of |drift|, |accel|, |U| and |applied force|, of
+    shapes (C, n), (C, n), (C, r), (C, r); the sums have shape (C, n).  A case
+    that diverges at sample k has k samples recorded and leaves the batch.
     """
     n_samples = ground.size - 1
     cases = len(designs)
@@ -255,7 +284,8 @@ def _run(building, sample_period, ground, designs, delays, force_limit, progress
     commands = np.zeros((cases, pad + n_samples + 1, r))
     z = np.zeros((cases, 2 * n))
     live = np.arange(cases)
-    maxima = [np.zeros((cases, n)), np.zeros((cases, n)), np.zeros((cases, r))]
+    maxima = [np.zeros((cases, n)), np.zeros((cases, n)), np.zeros((cases, r)),
+              np.zeros((cases, r)), np.zeros((cases, n))]
     working = [m.copy() for m in maxima]
     recorded = np.full(cases, n_samples)
     done = 0
@@ -274,6 +304,7 @@ def _run(building, sample_period, ground, designs, delays, force_limit, progress
                 break
         segments.update(k)
         np.maximum(working[0], np.abs(z[:, :n]), out=working[0])
+        working[4] += z[:, :n] ** 2
         window = commands[:, k:k + pad].reshape(live.size, pad * r)
         u = -(state_gain @ z[:, :, None])[:, :, 0]
         u -= (history_gain @ window[:, :, None])[:, :, 0]
@@ -282,10 +313,13 @@ def _run(building, sample_period, ground, designs, delays, force_limit, progress
         rows = np.arange(live.size)
         first = saturate(commands[rows, pad + k - actual_l], force_limit)
         np.maximum(working[1], np.abs(z @ ca.T + first @ da.T), out=working[1])
+        np.maximum(working[3], np.abs(first), out=working[3])
         slope = (ground[k + 1] - ground[k]) / period_s
         z = _apply(segments.first, z, first, ground[k], slope)
         if segments.fractional:
             second = saturate(commands[rows, pad + k - actual_l + 1], force_limit)
+            acting = (segments.second_start > 0)[:, None]
+            np.maximum(working[3], np.abs(second) * acting, out=working[3])
             z = _apply(segments.second, z, second,
                        (ground[k] + slope * segments.second_start)[:, None], slope)
         if progress is not None and (k + 1) % _PROGRESS_EVERY == 0:
@@ -295,4 +329,4 @@ def _run(building, sample_period, ground, designs, delays, force_limit, progress
         full[live] = part
     if progress is not None:
         progress(n_samples - done)
-    return maxima, recorded
+    return maxima[:4], maxima[4], recorded
