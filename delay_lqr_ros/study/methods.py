@@ -1,0 +1,93 @@
+"""The control laws a study compares, each designed on the nominal model.
+
+``augmented``
+    The paper's delay-compensated law (eq. 30) over [Z; U(k-l); ...; U(k-1)],
+    designed for the design delay.
+``none``
+    The no-delay DLQR gain, used whatever the actual delay.
+``latency``
+    WPILib's ``LinearQuadraticRegulator.latencyCompensate``: the no-delay
+    gain K of the discrete model (F, G) replaced by K (F - G K)^(lambda / T),
+    i.e. K applied to the closed-loop state predicted lambda ahead, with a
+    fractional matrix power for a fractional delay (Tyler Veness, *Controls
+    Engineering in FRC*, appendix C.4).  It uses no command history.
+
+A Smith-predictor form of the LQR (the no-delay gain applied to the state
+predicted with the model and the buffered commands) is the same law as
+``augmented``: for a pure input delay the augmented DARE's gain is that
+predictor (see :mod:`delay_lqr_ros.core.lqr`), so it is not a method of its own.
+"""
+
+import numpy as np
+from scipy.linalg import fractional_matrix_power
+
+from ..core.discretization import discretize
+from ..core.lqr import Design, design_gain
+
+METHODS = ('augmented', 'none', 'latency')
+
+
+class MethodError(ValueError):
+    """A method name that is not known."""
+
+
+def latency_compensated(gain, f, g, delay, sample_period):
+    """Return WPILib's latency-compensated gain K (F - G K)^(delay / T).
+
+    Parameters
+    ----------
+    gain : ndarray, shape (r, N)
+        No-delay discrete LQR gain K (u = -K z).
+    f : ndarray, shape (N, N)
+    g : ndarray, shape (N, r)
+        Discrete model over one period T.
+    delay : float
+        Delay [s] to compensate.
+    sample_period : float
+        T [s].
+
+    Returns
+    -------
+    ndarray, shape (r, N)
+    """
+    power = fractional_matrix_power(f - g @ gain, delay / sample_period)
+    if np.iscomplexobj(power):
+        # The principal power of a real matrix with no eigenvalue on the negative real
+        # axis is real; what is left is round-off.
+        power = power.real
+    return gain @ power
+
+
+def method_design(name, building, sample_period, q, r, design_delay, synthesis='predictor'):
+    """Return the controller of one method for one design delay.
+
+    Parameters
+    ----------
+    name : {'augmented', 'none', 'latency'}
+    building : ShearBuilding
+        The nominal model the controller is designed with.
+    sample_period : float
+        T [s].
+    q : ndarray, shape (2n, 2n)
+    r : ndarray, shape (r, r)
+    design_delay : float
+        Delay [s] the controller is designed for (unused by ``none``).
+    synthesis : {'predictor', 'dare'}
+        How the augmented gain is computed.
+
+    Returns
+    -------
+    lqr.Design
+        A design with l = 0 for ``none`` and ``latency`` (state feedback only).
+    """
+    if name == 'augmented':
+        return design_gain(building, sample_period, q, r, design_delay, synthesis)
+    if name not in METHODS:
+        raise MethodError(f'method: expected one of {METHODS}, got {name!r}')
+    plain = design_gain(building, sample_period, q, r, 0.0)
+    if name == 'none' or design_delay == 0.0:
+        return plain
+    a, b, _ = building.state_space()
+    f, g, _ = discretize(a, b, sample_period)
+    gain = latency_compensated(plain.gain, f, g, design_delay, sample_period)
+    return Design(delay=float(design_delay), l=0, mbar=0.0, gain=gain)

@@ -1,0 +1,289 @@
+"""The study spec: a YAML file of factors, ground motions and methods, checked field by field.
+
+Example (every key but ``factors`` has a default)::
+
+    setup: paper              # or a ROS 2 parameters file, relative to the spec
+    duration: 8.0             # s (default: the set-up's)
+    sampling: grid            # grid: every combination; monte_carlo: `samples` draws
+    samples: 1000             # monte_carlo only
+    seed: 1                   # Monte Carlo draws, jitter and synthetic records
+    batch_size: 64            # cases per task
+    methods: [augmented, none, latency]
+    jitter: uniform           # each command's delay: delay + U(-x, x), or + N(0, x^2)
+    factors:
+      design_delay: [0.0, 0.1, 0.2]                     # s
+      delay_error: {from: -0.004, to: 0.004, count: 9}  # s, actual = design + error
+      delay_jitter: [0.0, 0.001]                        # s (x above)
+      mass_scale: [0.95, 1.0, 1.05]                     # plant / model
+      stiffness_scale: 1.0
+      damping_scale: 1.0
+      pga_g: [0.12, 0.3]
+    ground_motions:
+      - elcentro_1940_ns                                # bundled name or a file
+      - folder: records/                                # every .AT2 and .csv in it
+      - synthetic: {count: 10, envelope: saragoni_hart, omega_g: 15.6, zeta_g: 0.6}
+
+A factor is a number, a list of levels, or ``{from, to, count}`` (evenly
+spaced); under ``monte_carlo`` it may also be ``{uniform: [low, high]}`` or
+``{normal: [mean, sd]}``, and a list is drawn from uniformly.  ``delay`` (the
+actual delay) may be given instead of ``delay_error``.
+"""
+
+from dataclasses import dataclass, field
+import math
+import pathlib
+
+import yaml
+
+from ..core.synthetic import ENVELOPES, KANAI_TAJIMI_DEFAULTS
+from .methods import METHODS
+
+FACTORS = ('design_delay', 'delay', 'delay_error', 'delay_jitter', 'mass_scale',
+           'stiffness_scale', 'damping_scale', 'pga_g')
+DEFAULTS = {'design_delay': 0.0, 'delay_error': 0.0, 'delay_jitter': 0.0, 'mass_scale': 1.0,
+            'stiffness_scale': 1.0, 'damping_scale': 1.0, 'pga_g': None}
+SAMPLINGS = ('grid', 'monte_carlo')
+JITTERS = ('uniform', 'normal')
+MAX_CASES = 100_000_000
+_KEYS = ('setup', 'duration', 'force_limit', 'sampling', 'samples', 'seed', 'batch_size',
+         'methods', 'jitter', 'factors', 'ground_motions', 'synthesis')
+_SYNTHETIC_KEYS = ('count', 'seed', 'envelope', 'envelope_options', 'duration',
+                   *KANAI_TAJIMI_DEFAULTS)
+
+
+class SpecError(ValueError):
+    """A study spec that cannot be run; the message names the field."""
+
+
+@dataclass(frozen=True)
+class Factor:
+    """One factor: fixed levels, or a distribution to draw from (Monte Carlo).
+
+    Attributes
+    ----------
+    levels : tuple of float
+        The levels (grid), or the values drawn from (Monte Carlo, ``kind`` 'choice').
+    kind : {'choice', 'uniform', 'normal'}
+    parameters : tuple of float
+        (low, high) or (mean, sd) of a distribution.
+    """
+
+    levels: tuple = ()
+    kind: str = 'choice'
+    parameters: tuple = ()
+
+
+@dataclass(frozen=True)
+class Spec:
+    """A checked study spec (see the module docstring for the fields)."""
+
+    path: pathlib.Path
+    setup: str = 'paper'
+    duration: float = None
+    force_limit: float = None
+    sampling: str = 'grid'
+    samples: int = 0
+    seed: int = 0
+    batch_size: int = 64
+    methods: tuple = METHODS
+    jitter: str = 'uniform'
+    synthesis: str = 'predictor'
+    factors: dict = field(default_factory=dict)
+    ground_motions: tuple = ()
+    text: str = ''
+
+    def setup_path(self):
+        """Return the parameters file of the set-up (None for the bundled paper set-up)."""
+        if self.setup == 'paper':
+            return None
+        path = pathlib.Path(self.setup)
+        return path if path.is_absolute() else self.path.parent / path
+
+
+def _fail(where, message):
+    raise SpecError(f'{where}: {message}')
+
+
+def _number(where, value, low=-math.inf, strict=False):
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        _fail(where, f'expected a finite number, got {value!r}')
+    if value < low or (strict and value == low):
+        _fail(where, f'expected a number {">" if strict else ">="} {low:g}, got {value!r}')
+    return float(value)
+
+
+def _whole(where, value, low):
+    if isinstance(value, bool) or not isinstance(value, int) or value < low:
+        _fail(where, f'expected a whole number >= {low}, got {value!r}')
+    return value
+
+
+def _factor(where, value, sampling, low, strict):
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        return Factor((_number(where, value, low, strict),))
+    if isinstance(value, list):
+        if not value:
+            _fail(where, 'expected at least one level')
+        return Factor(tuple(_number(f'{where}[{i}]', v, low, strict)
+                            for i, v in enumerate(value)))
+    if not isinstance(value, dict):
+        _fail(where, f'expected a number, a list, {{from, to, count}}, {{uniform: [a, b]}} or '
+                     f'{{normal: [mean, sd]}}, got {value!r}')
+    if set(value) == {'from', 'to', 'count'}:
+        start = _number(f'{where}.from', value['from'], low, strict)
+        stop = _number(f'{where}.to', value['to'], start)
+        count = _whole(f'{where}.count', value['count'], 1)
+        step = (stop - start) / (count - 1) if count > 1 else 0.0
+        return Factor(tuple(start + i * step for i in range(count)))
+    if len(value) == 1 and next(iter(value)) in ('uniform', 'normal'):
+        kind, pair = next(iter(value.items()))
+        if sampling != 'monte_carlo':
+            _fail(where, f'a {kind} distribution needs sampling: monte_carlo')
+        if not isinstance(pair, list) or len(pair) != 2:
+            _fail(f'{where}.{kind}', f'expected two numbers, got {pair!r}')
+        first = _number(f'{where}.{kind}[0]', pair[0])
+        second = _number(f'{where}.{kind}[1]', pair[1], first if kind == 'uniform' else 0.0)
+        if kind == 'uniform' and first < low:
+            _fail(f'{where}.uniform[0]', f'expected a number >= {low:g}, got {first!r}')
+        return Factor(kind=kind, parameters=(first, second))
+    _fail(where, f'expected keys from, to, count or one of uniform, normal; got {sorted(value)}')
+
+
+def _factors(raw, sampling):
+    where = 'factors'
+    if not isinstance(raw, dict):
+        _fail(where, f'expected a mapping of factor names to levels, got {raw!r}')
+    unknown = sorted(set(raw) - set(FACTORS))
+    if unknown:
+        _fail(f'{where}.{unknown[0]}', f'unknown factor; expected one of {", ".join(FACTORS)}')
+    if 'delay' in raw and 'delay_error' in raw:
+        _fail(f'{where}.delay', 'give delay (actual) or delay_error (actual - design), not both')
+    factors = {}
+    for name, value in raw.items():
+        scale = name.endswith('_scale') or name == 'pga_g'
+        low = 0.0 if name != 'delay_error' else -math.inf
+        factors[name] = _factor(f'{where}.{name}', value, sampling, low, scale)
+    return factors
+
+
+def _motion(where, entry, default_seed):
+    if isinstance(entry, str) and entry:
+        return ('record', entry)
+    if isinstance(entry, dict) and set(entry) == {'folder'} and isinstance(entry['folder'], str):
+        return ('folder', entry['folder'])
+    if isinstance(entry, dict) and set(entry) == {'synthetic'}:
+        options = entry['synthetic'] or {}
+        if not isinstance(options, dict):
+            _fail(f'{where}.synthetic', f'expected a mapping, got {options!r}')
+        unknown = sorted(set(options) - set(_SYNTHETIC_KEYS))
+        if unknown:
+            _fail(f'{where}.synthetic.{unknown[0]}',
+                  f'unknown key; expected one of {", ".join(_SYNTHETIC_KEYS)}')
+        checked = dict(options)
+        checked['count'] = _whole(f'{where}.synthetic.count', options.get('count', 1), 1)
+        checked['seed'] = _whole(f'{where}.synthetic.seed', options.get('seed', default_seed), 0)
+        for key in (*KANAI_TAJIMI_DEFAULTS, 'duration'):
+            if key in options and not (key == 'omega_f' and options[key] is None):
+                checked[key] = _number(f'{where}.synthetic.{key}', options[key], 0.0, True)
+        envelope = options.get('envelope', 'saragoni_hart')
+        if envelope not in ENVELOPES:
+            _fail(f'{where}.synthetic.envelope', f'expected one of {", ".join(ENVELOPES)}, got '
+                                                 f'{envelope!r}')
+        extra = options.get('envelope_options', {}) or {}
+        if not isinstance(extra, dict):
+            _fail(f'{where}.synthetic.envelope_options', f'expected a mapping, got {extra!r}')
+        for key, value in extra.items():
+            _number(f'{where}.synthetic.envelope_options.{key}', value, 0.0, True)
+        return ('synthetic', checked)
+    _fail(where, f'expected a record name or path, {{folder: PATH}} or {{synthetic: {{...}}}}, '
+                 f'got {entry!r}')
+
+
+def parse_spec(text, path='spec.yaml'):
+    """Check a study spec given as YAML text.
+
+    Parameters
+    ----------
+    text : str
+        The YAML document.
+    path : str or path-like
+        Its file (names it in errors; relative paths in it are taken from its folder).
+
+    Returns
+    -------
+    Spec
+
+    Raises
+    ------
+    SpecError
+        One line naming the file and the field.
+    """
+    path = pathlib.Path(path)
+    try:
+        raw = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, 'problem_mark', None)
+        where = f' at line {mark.line + 1}' if mark else ''
+        raise SpecError(f'{path}: not valid YAML{where}: {getattr(exc, "problem", exc)}') from None
+    try:
+        return _spec(raw, path, text)
+    except SpecError as exc:
+        raise SpecError(f'{path}: {exc}') from None
+
+
+def _spec(raw, path, text):
+    if not isinstance(raw, dict):
+        _fail('spec', 'expected a mapping with at least `factors`')
+    unknown = sorted(set(raw) - set(_KEYS))
+    if unknown:
+        _fail(unknown[0], f'unknown key; expected one of {", ".join(_KEYS)}')
+    sampling = raw.get('sampling', 'grid')
+    if sampling not in SAMPLINGS:
+        _fail('sampling', f'expected one of {", ".join(SAMPLINGS)}, got {sampling!r}')
+    values = {'sampling': sampling, 'path': path, 'text': text}
+    if sampling == 'monte_carlo':
+        values['samples'] = _whole('samples', raw.get('samples'), 1)
+    elif 'samples' in raw:
+        _fail('samples', 'only for sampling: monte_carlo')
+    values['seed'] = _whole('seed', raw.get('seed', 0), 0)
+    values['batch_size'] = _whole('batch_size', raw.get('batch_size', 64), 1)
+    for key in ('duration', 'force_limit'):
+        if key in raw:
+            values[key] = _number(key, raw[key], 0.0, key == 'duration')
+    setup = raw.get('setup', 'paper')
+    if not isinstance(setup, str) or not setup:
+        _fail('setup', f'expected paper or a parameters file, got {setup!r}')
+    values['setup'] = setup
+    methods = raw.get('methods', list(METHODS))
+    if not isinstance(methods, list) or not methods:
+        _fail('methods', f'expected a list from {", ".join(METHODS)}, got {methods!r}')
+    for i, name in enumerate(methods):
+        if name not in METHODS:
+            _fail(f'methods[{i}]', f'expected one of {", ".join(METHODS)}, got {name!r}')
+    if len(set(methods)) != len(methods):
+        _fail('methods', f'each method once, got {methods}')
+    values['methods'] = tuple(methods)
+    for key, allowed in (('jitter', JITTERS), ('synthesis', ('predictor', 'dare'))):
+        if key in raw and raw[key] not in allowed:
+            _fail(key, f'expected one of {", ".join(allowed)}, got {raw[key]!r}')
+        if key in raw:
+            values[key] = raw[key]
+    if 'factors' not in raw:
+        _fail('factors', 'missing (a mapping of factor names to levels)')
+    values['factors'] = _factors(raw['factors'], sampling)
+    motions = raw.get('ground_motions', ['elcentro_1940_ns'])
+    if not isinstance(motions, list) or not motions:
+        _fail('ground_motions', f'expected a non-empty list, got {motions!r}')
+    values['ground_motions'] = tuple(_motion(f'ground_motions[{i}]', m, values['seed'])
+                                     for i, m in enumerate(motions))
+    return Spec(**values)
+
+
+def load_spec(path):
+    """Read and check a study spec file (see :func:`parse_spec`)."""
+    path = pathlib.Path(path)
+    try:
+        text = path.read_text(encoding='utf-8')
+    except OSError as exc:
+        raise SpecError(f'{path}: cannot read the study spec ({exc.strerror})') from None
+    return parse_spec(text, path)
