@@ -28,6 +28,7 @@ from .core.setup_check import check_delays, check_setup
 from .core.simulation import saturate
 from .core.stability import delay_margin
 from .experiments import ENGINES, episode_run
+from .study.command import add_commands as add_study_commands
 
 MAX_GRID = 10_000
 """Most delays of a ``sweep`` or of each axis of a ``map``."""
@@ -152,6 +153,7 @@ def build_parser():
                      help="the recorder's summary.json, histories.csv and MCAP bag go here")
     run.set_defaults(handler=_run)
     _paper_commands(sub, common)
+    add_study_commands(sub)
     return parser
 
 

@@ -20,6 +20,7 @@ import numpy as np
 from .blas import blas_single_threaded
 from .discretization import NS_PER_S, SampleIntegrator
 from . import lqr
+from .jitter import run_released
 from .lqr import Design
 from .model import ShearBuilding
 from .force_schedule import acting_durations, delay_ns, delay_window
@@ -224,10 +225,17 @@ def simulate_many(building: ShearBuilding, sample_period: float, ground, designs
 
 
 def simulate_cases(building, sample_period, ground, designs, delays, force_limit=0.0,
-                   progress=None):
+                   progress=None, releases=None):
     """Simulate many cases under one ground motion; return every case's metrics as arrays.
 
-    Parameters are those of :func:`simulate_many`.
+    Parameters are those of :func:`simulate_many`, and
+
+    releases : ndarray of int, shape (C, N), optional
+        Release instant [ns] of each command of each case (see
+        :func:`.jitter.jittered_releases`), for delays that vary from command to
+        command; ``delays`` then only set the spectral radii (the loop at a
+        constant delay).  Switch instants are rounded up to
+        :data:`.jitter.RESOLUTION_NS`.
 
     Returns
     -------
@@ -244,8 +252,15 @@ def simulate_cases(building, sample_period, ground, designs, delays, force_limit
     ground = np.asarray(ground, dtype=float)
     n_samples = ground.size - 1
     with blas_single_threaded():
-        maxima, squares, recorded = _run(building, sample_period, ground, designs, delays,
-                                         force_limit, progress)
+        if releases is None:
+            maxima, squares, recorded = _run(building, sample_period, ground, designs, delays,
+                                             force_limit, progress)
+        else:
+            n_state, r = 2 * building.n, building.r
+            pad = max([1] + [d.l for d in designs if d is not None])
+            maxima, squares, recorded = run_released(
+                building, sample_period, ground, *_gains(designs, n_state, r, pad),
+                np.asarray(releases, dtype=np.int64), force_limit)
         rho = np.zeros(len(designs))
         for c, (design, delay) in enumerate(zip(designs, delays)):
             if design is not None:

@@ -18,6 +18,7 @@ import numpy as np
 from ..core.batch import simulate_cases
 from ..core.config import load_setup
 from ..core.ground_motion import episode_ground, episode_samples, load_record
+from ..core.jitter import jittered_releases
 from ..core.model import ShearBuilding
 from ..core.synthetic import synthetic_record
 from .methods import method_design
@@ -244,9 +245,16 @@ def run_task(work, ground):
     q, r = tuple(np.ravel(setup.q)), tuple(np.ravel(setup.r))
     designs = [_design(m, nominal, setup.sample_period, q, r, float(d), work['synthesis'])
                for m, d in zip(cases['method'], cases['design_delay'])]
-    metrics = simulate_cases(plant, setup.sample_period, ground, designs,
-                             cases['delay'], setup.force_limit)
     n_samples = len(ground) - 1
+    releases = None
+    if np.any(cases['delay_jitter'] > 0):
+        # Seeded by scenario: every method meets the same delays.
+        releases = np.stack([
+            jittered_releases(d, x, n_samples, setup.sample_period, (work['seed'], int(s)),
+                              work['jitter'])
+            for d, x, s in zip(cases['delay'], cases['delay_jitter'], cases['scenario'])])
+    metrics = simulate_cases(plant, setup.sample_period, ground, designs, cases['delay'],
+                             setup.force_limit, releases=releases)
     out = {name: values.tolist() for name, values in cases.items()}
     out.update({
         'peak_drift_m': metrics['drift_m'].max(axis=1).tolist(),

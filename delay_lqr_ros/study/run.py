@@ -27,7 +27,7 @@ SPEC_COPY = 'spec.yaml'
 BATCH_GLOB = 'batch-*.parquet'
 
 
-class StudyError(RuntimeError):
+class StudyError(ValueError):
     """An output folder or a cluster the study cannot use."""
 
 

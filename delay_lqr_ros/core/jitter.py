@@ -1,0 +1,159 @@
+"""Per-command delay jitter for the batch: release instants and their sample loop.
+
+Command U(k), issued at kT, reaches the structure at its release instant
+kT + lambda_k.  With jitter each command has its own delay, drawn per command;
+releases never reorder (a command is released no earlier than the one before
+it, as a FIFO link delivers them), so a sample [jT, (j+1)T) sees the force
+acting at its start and then every command released within it, in order.
+The switch instants are kept on a grid of ``resolution_ns`` from the sample
+start (rounded up), so that the segment transitions come from a table of
+T / resolution matrix exponentials per plant.
+"""
+
+import numpy as np
+
+from .discretization import NS_PER_S, SampleIntegrator, seconds_to_ns
+from .simulation import is_diverged, saturate
+
+RESOLUTION_NS = 10_000
+"""Switch instants within a sample are rounded up to 10 us."""
+
+JITTERS = ('uniform', 'normal')
+
+
+def jittered_releases(delay, jitter, n_commands, sample_period, seed, kind='uniform'):
+    """Draw the release instants of n commands whose delays jitter around ``delay``.
+
+    Parameters
+    ----------
+    delay : float
+        Mean delay lambda [s].
+    jitter : float
+        Half-width x [s] of U(-x, x) (``uniform``) or the standard deviation
+        (``normal``) of each command's delay about lambda; delays below 0 are 0.
+    n_commands : int
+    sample_period : float
+        T [s].
+    seed : int or sequence of int
+        numpy seed: the same seed gives the same releases.
+    kind : {'uniform', 'normal'}
+
+    Returns
+    -------
+    ndarray of int64, shape (n_commands,)
+        Release instant [ns] of U(k) from t = 0, non-decreasing.
+    """
+    rng = np.random.default_rng(seed)
+    if kind == 'uniform':
+        offsets = rng.uniform(-jitter, jitter, n_commands)
+    elif kind == 'normal':
+        offsets = rng.normal(0.0, jitter, n_commands)
+    else:
+        raise ValueError(f'jitter: expected one of {JITTERS}, got {kind!r}')
+    delays = np.maximum(delay + offsets, 0.0)
+    period_ns = seconds_to_ns(sample_period)
+    release = np.arange(n_commands) * period_ns + np.round(delays * NS_PER_S).astype(np.int64)
+    return np.maximum.accumulate(release)
+
+
+def _table(integrator, period_ns, resolution_ns):
+    """Return [F], [G], [w_ground], [w_slope] stacked for the durations i * resolution."""
+    steps = period_ns // resolution_ns
+    blocks = [integrator.segment(i * resolution_ns) if i else None for i in range(steps + 1)]
+    f, g, w_ground, w_slope = (np.stack([b[m] for b in blocks[1:]]) for m in range(4))
+    zero = [np.eye(f.shape[1])[None], np.zeros_like(g[:1]), np.zeros_like(w_ground[:1]),
+            np.zeros_like(w_slope[:1])]
+    return [np.concatenate([z, m]) for z, m in zip(zero, (f, g, w_ground, w_slope))]
+
+
+def run_released(building, sample_period, ground, state_gain, history_gain, releases,
+                 force_limit, resolution_ns=RESOLUTION_NS):
+    """Run the batch's sample loop with a release instant for every command.
+
+    Parameters
+    ----------
+    building : ShearBuilding
+    sample_period : float
+        T [s]; a multiple of ``resolution_ns``.
+    ground : ndarray, shape (N + 1,)
+    state_gain : ndarray, shape (C, r, 2n)
+    history_gain : ndarray, shape (C, r, p r)
+        Weights of [U(k-p); ...; U(k-1)].
+    releases : ndarray of int, shape (C, N)
+        Release instant [ns] of U(k), non-decreasing in k.
+    force_limit : float
+    resolution_ns : int
+
+    Returns
+    -------
+    maxima : list of ndarray
+        Peak |drift| (C, n), |accel| (C, n), |U| (C, r), |applied| (C, r).
+    squares : ndarray, shape (C, n)
+        Sums of squared drifts.
+    recorded : ndarray of int, shape (C,)
+    """
+    n_samples = ground.size - 1
+    a, b, e = building.state_space()
+    ca, da = building.absolute_acceleration_output()
+    integrator = SampleIntegrator(a, b, e, sample_period)
+    period_ns = integrator.period_ns
+    if period_ns % resolution_ns:
+        raise ValueError(f'sample period: expected a multiple of {resolution_ns} ns')
+    table = _table(integrator, period_ns, resolution_ns)
+    steps = period_ns // resolution_ns
+    cases, n, r = len(releases), building.n, building.r
+    pad = max(1, history_gain.shape[2] // r)
+    commands = np.zeros((cases, pad + n_samples, r))
+    starts = np.arange(n_samples + 1) * period_ns
+    # acting[c, j]: the last command released by jT (-1: none yet), before[c, j]: by (j+1)T-.
+    acting = np.stack([np.searchsorted(row, starts, 'right') - 1 for row in releases])
+    before = np.stack([np.searchsorted(row, starts[1:], 'left') - 1 for row in releases])
+    width = int(np.max(before - acting[:, :-1])) + 1
+    z = np.zeros((cases, 2 * n))
+    maxima = [np.zeros((cases, n)), np.zeros((cases, n)), np.zeros((cases, r)),
+              np.zeros((cases, r))]
+    squares = np.zeros((cases, n))
+    recorded = np.full(cases, n_samples)
+    live = np.ones(cases, dtype=bool)
+    rows = np.arange(cases)
+    slope_scale = NS_PER_S / period_ns
+    for j in range(n_samples):
+        diverged = live & is_diverged(z)
+        if np.any(diverged):
+            recorded[diverged] = j
+            live &= ~diverged
+            z[diverged] = 0.0
+            if not live.any():
+                break
+        np.maximum(maxima[0], np.abs(z[:, :n]) * live[:, None], out=maxima[0])
+        squares += z[:, :n] ** 2
+        window = commands[:, j:j + pad].reshape(cases, pad * r)
+        u = -(state_gain @ z[:, :, None])[:, :, 0] - (history_gain @ window[:, :, None])[:, :, 0]
+        u *= live[:, None]
+        commands[:, pad + j] = u
+        np.maximum(maxima[2], np.abs(u), out=maxima[2])
+        slope = (ground[j + 1] - ground[j]) * slope_scale
+        start = np.zeros(cases, dtype=np.int64)
+        for s in range(width):
+            index = acting[:, j] + s
+            valid = index <= np.maximum(before[:, j], acting[:, j])
+            following = np.minimum(index + 1, n_samples - 1)
+            switch = index + 1 <= before[:, j]
+            end = np.where(switch, -(-(releases[rows, following] - starts[j]) // resolution_ns),
+                           steps)
+            end = np.clip(end, start, steps)
+            duration = np.where(valid, end - start, 0)
+            taken = np.minimum(index, j)
+            force = saturate(commands[rows, pad + taken], force_limit) * (index >= 0)[:, None]
+            if s == 0:
+                np.maximum(maxima[1], np.abs(z @ ca.T + force @ da.T) * live[:, None],
+                           out=maxima[1])
+            np.maximum(maxima[3], np.abs(force) * (valid & (duration > 0))[:, None],
+                       out=maxima[3])
+            f, g, w_ground, w_slope = (m[duration] for m in table)
+            at = ground[j] + slope * start * (resolution_ns / NS_PER_S)
+            z = ((f @ z[:, :, None])[:, :, 0] + (g @ force[:, :, None])[:, :, 0]
+                 + w_ground * at[:, None] + w_slope * slope)
+            start = np.where(valid, end, start)
+        z[~live] = 0.0
+    return maxima, squares, recorded
