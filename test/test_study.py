@@ -1,0 +1,183 @@
+"""Study spec, synthetic records, methods, jitter and the agreement with ``delay-lqr simulate``."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+from scipy.linalg import expm
+from scipy.signal import welch
+
+from delay_lqr_ros import cli
+from delay_lqr_ros.core.batch import design_gains, simulate_cases
+from delay_lqr_ros.core.config import load_setup
+from delay_lqr_ros.core.ground_motion import episode_ground, GroundMotionError
+from delay_lqr_ros.core.jitter import jittered_releases
+from delay_lqr_ros.core.synthetic import kanai_tajimi_psd, saragoni_hart, synthetic_record
+from delay_lqr_ros.study.cases import expand, run_task, task, task_ground
+from delay_lqr_ros.study.methods import method_design
+from delay_lqr_ros.study.spec import parse_spec, SpecError
+
+
+@pytest.fixture(scope='module')
+def setup():
+    return load_setup()
+
+
+def one_case(text):
+    """Run every batch of a small spec in this process; return the results by case."""
+    study = expand(parse_spec(text))
+    out = {}
+    for number in range(len(study.batches)):
+        work = task(study, number)
+        result = run_task(work, task_ground(study, work['ground_key']))
+        for i, case in enumerate(result['case']):
+            out[case] = {key: values[i] for key, values in result.items()}
+    return [out[c] for c in sorted(out)]
+
+
+@pytest.mark.parametrize('text, field', [
+    ('factors: {delay: [0.1], delay_error: [0]}', 'factors.delay'),
+    ('factors: {dealy: [0.1]}', 'factors.dealy'),
+    ('factors: {design_delay: [-0.1]}', 'factors.design_delay[0]'),
+    ('factors: {mass_scale: 0}', 'factors.mass_scale'),
+    ('factors: {delay_jitter: {uniform: [0, 0.001]}}', 'factors.delay_jitter'),
+    ('sampling: monte_carlo\nfactors: {}', 'samples'),
+    ('methods: [augmented, smith]\nfactors: {}', 'methods[1]'),
+    ('factors: {}\nground_motions: [{synthetic: {count: 0}}]', 'ground_motions[0].synthetic.count'),
+    ('factors: {}\nground_motions: [{synthetic: {envelope: box}}]',
+     'ground_motions[0].synthetic.envelope'),
+    ('factors: {}\nbatch_size: 0', 'batch_size'),
+    ('factors: {}\nspeed: 3', 'speed'),
+    ('duration: 1\nfactors: {design_delay: 0.002, delay_error: -0.004}', 'factors.delay_error'),
+])
+def test_spec_errors_are_one_line_naming_the_field(text, field):
+    with pytest.raises(SpecError) as error:
+        expand(parse_spec(text, 'my.yaml'))
+    message = str(error.value)
+    assert '\n' not in message and message.startswith('my.yaml: ') and f' {field}: ' in message
+
+
+def test_grid_crosses_every_level_with_every_method():
+    study = expand(parse_spec('duration: 1\nbatch_size: 5\nfactors: {design_delay: [0, 0.01], '
+                              'delay_error: [0, 0.001, 0.002], pga_g: [0.1, 0.2]}'))
+    assert study.n_cases == 2 * 3 * 2 * 3
+    combos = set(zip(study.cases['design_delay'], study.cases['delay'], study.cases['pga_g'],
+                     study.cases['method']))
+    assert len(combos) == study.n_cases
+    assert sorted(np.concatenate(study.batches).tolist()) == list(range(study.n_cases))
+    for rows in study.batches:
+        assert len(rows) <= 5 and np.unique(study.cases['pga_g'][rows]).size == 1
+
+
+def test_monte_carlo_is_seeded_and_within_the_distributions():
+    text = ('sampling: monte_carlo\nsamples: 200\nseed: {}\nduration: 1\nfactors: '
+            '{{design_delay: {{uniform: [0.01, 0.02]}}, mass_scale: {{normal: [1, 0.05]}}}}')
+    first, again, other = (expand(parse_spec(text.format(s))).cases for s in (3, 3, 4))
+    assert np.array_equal(first['design_delay'], again['design_delay'])
+    assert not np.array_equal(first['design_delay'], other['design_delay'])
+    assert 0.01 <= first['design_delay'].min() and first['design_delay'].max() <= 0.02
+    assert abs(np.std(first['mass_scale'][::3]) - 0.05) < 0.01
+
+
+def test_synthetic_record_is_seeded_and_scaled():
+    a = synthetic_record(10.0, 0.002, 7, pga_g=0.3)
+    b = synthetic_record(10.0, 0.002, 7, pga_g=0.3)
+    c = synthetic_record(10.0, 0.002, 8, pga_g=0.3)
+    assert np.array_equal(a.acceleration, b.acceleration)
+    assert not np.array_equal(a.acceleration, c.acceleration)
+    assert a.pga_g == pytest.approx(0.3, rel=1e-12)
+    assert a.acceleration.size == 5001
+    with pytest.raises(GroundMotionError, match='unknown filter'):
+        synthetic_record(1.0, 0.01, 0, omega=3.0)
+
+
+@pytest.mark.parametrize('filters', [{}, {'omega_f': None, 'omega_g': 25.0, 'zeta_g': 0.3}])
+def test_synthetic_psd_matches_kanai_tajimi(filters):
+    dt, s0 = 0.01, 0.02
+    motion = synthetic_record(4000.0, dt, 11, s0=s0, envelope='none', **filters)
+    freq, measured = welch(motion.acceleration, fs=1 / dt, nperseg=1024)
+    params = {'omega_g': 15.6, 'zeta_g': 0.6, 'omega_f': 1.5, 'zeta_f': 0.6, **filters}
+    # One-sided density per Hz of a two-sided density per rad/s: G(f) = 4 pi S(2 pi f).
+    expected = 4 * math.pi * kanai_tajimi_psd(2 * math.pi * freq, s0, **params)
+    band = (freq > 0.5) & (freq < 20)
+    ratio = measured[band] / expected[band]
+    # About 780 averaged segments: a relative error of about 4 % per frequency.
+    assert abs(np.mean(ratio) - 1) < 0.02
+    assert np.all(np.abs(ratio - 1) < 0.2)
+
+
+def test_saragoni_hart_envelope_peaks_where_asked():
+    t = np.linspace(0, 20, 20001)
+    shape = saragoni_hart(t, 20.0, epsilon=0.25, eta=0.1)
+    assert t[np.argmax(shape)] == pytest.approx(5.0, abs=1e-3)
+    assert shape.max() == pytest.approx(1.0) and shape[-1] == pytest.approx(0.1)
+
+
+def test_latency_method_is_wpilibs_formula_by_hand(setup):
+    building, period = setup.building, setup.sample_period
+    a, b, _ = building.state_space()
+    n, r = a.shape[0], b.shape[1]
+    block = np.zeros((n + r, n + r))
+    block[:n, :n], block[:n, n:] = a, b
+    phi = expm(block * period)
+    f, g = phi[:n, :n], phi[:n, n:]
+    plain = method_design('none', building, period, setup.q, setup.r, 0.01).gain
+    closed = f - g @ plain
+    two = method_design('latency', building, period, setup.q, setup.r, 2 * period)
+    np.testing.assert_allclose(two.gain, plain @ closed @ closed, rtol=1e-9)
+    assert two.l == 0
+    half = method_design('latency', building, period, setup.q, setup.r, period / 2).gain
+    # The principal square root of F - G K through its eigenvectors.
+    values, vectors = np.linalg.eig(closed)
+    root = (vectors @ np.diag(np.sqrt(values)) @ np.linalg.inv(vectors)).real
+    np.testing.assert_allclose(root @ root, closed, atol=1e-12)
+    np.testing.assert_allclose(half, plain @ root, rtol=1e-8)
+
+
+def test_augmented_equals_delay_lqr_simulate(capsys):
+    assert cli.main(['simulate', '--json', '--duration', '2', '--design-delay', '0.019',
+                     '--delay', '0.021']) == 0
+    reference = json.loads(capsys.readouterr().out)
+    case, = one_case('duration: 2\nmethods: [augmented]\n'
+                     'factors: {design_delay: 0.019, delay: 0.021}')
+    np.testing.assert_allclose(np.array(case['drift_m']) * 100, reference['drift_cm'],
+                               rtol=1e-10)
+    np.testing.assert_allclose(np.array(case['accel_m_s2']) * 100, reference['accel_cm_s2'],
+                               rtol=1e-10)
+    assert case['peak_command_N'] == pytest.approx(reference['force_N'], rel=1e-10)
+    assert case['stable'] == reference['stable']
+
+
+def test_zero_jitter_release_loop_equals_the_exact_batch(setup):
+    period = setup.sample_period
+    ground = episode_ground(setup.record, setup.pga_g, 2.0, period)
+    delays = [0.0, 0.02, 0.019, 0.021]
+    designs = design_gains(setup.building, period, setup.q, setup.r, [0.0, 0.02, 0.019, 0.02])
+    releases = np.stack([jittered_releases(d, 0.0, ground.size - 1, period, 0)
+                         for d in delays])
+    exact = simulate_cases(setup.building, period, ground, designs, delays, 500.0)
+    released = simulate_cases(setup.building, period, ground, designs, delays, 500.0,
+                              releases=releases)
+    for key, value in exact.items():
+        np.testing.assert_allclose(released[key], value, rtol=1e-9, atol=1e-15, err_msg=key)
+
+
+def test_jittered_releases_keep_order_and_bounds():
+    releases = jittered_releases(0.01, 0.003, 5000, 0.002, 5)
+    assert np.all(np.diff(releases) >= 0)
+    delay = releases - np.arange(5000) * 2_000_000
+    assert delay.min() >= 7_000_000 and delay.max() <= 13_000_000
+    assert np.array_equal(releases, jittered_releases(0.01, 0.003, 5000, 0.002, 5))
+
+
+def test_qualitative_results():
+    none = one_case('duration: 0.5\nmethods: [none]\nfactors: {delay: [0.0042, 0.0043]}')
+    assert none[0]['spectral_radius'] < 1 < none[1]['spectral_radius']
+    assert [c['stable'] for c in none] == [True, False]
+    exact = one_case('duration: 0.5\nmethods: [augmented]\n'
+                     'factors: {design_delay: [0.1, 0.2, 0.3, 0.4], delay_error: 0}')
+    assert all(c['stable'] and c['spectral_radius'] < 1 for c in exact)
+    jitter = one_case('duration: 2\nmethods: [augmented]\nfactors: {design_delay: 0.02, '
+                      'delay_jitter: [0, 0.0005, 0.004]}')
+    assert jitter[0]['peak_drift_m'] < 0.01 and jitter[1]['peak_drift_m'] < 0.01
