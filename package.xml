@@ -27,6 +27,11 @@
        setup.py). It has no rosdep key every distro resolves: a distro user installs it with
        `pip install rosbags`; without it the recorder writes summary.json and histories.csv
        and logs why there is no bag. -->
+  <!-- Only `delay-lqr study` needs Dask and pyarrow (pip users: the study extra). Debian and
+       Ubuntu package pyarrow for few releases, so it is not an exec_depend that rosdep could
+       fail on: a ROS user who runs studies adds it with `pip install pyarrow`. -->
+  <exec_depend>python3-dask</exec_depend>
+  <exec_depend>python3-distributed</exec_depend>
 
   <test_depend>ament_flake8</test_depend>
   <test_depend>python3-pytest</test_depend>

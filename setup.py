@@ -38,6 +38,8 @@ setup(
     extras_require={
         'kilted': ros_wheels('kilted'),
         'jazzy': ros_wheels('jazzy'),
+        # The robustness studies (delay-lqr study): Dask distributed and Parquet.
+        'study': ['dask', 'distributed', 'pyarrow'],
         'test': ['pytest', 'flake8', 'flake8-quotes', 'flake8-docstrings', 'hypothesis',
                  'mcap', 'mcap-ros2-support'],
     },

@@ -1,4 +1,4 @@
-"""A study on Dask: in-process, LocalCluster, a real scheduler and workers, a killed worker, resume."""
+"""A study on Dask: in-process, LocalCluster, a real cluster, a killed worker, resume."""
 
 import os
 import signal
@@ -19,8 +19,8 @@ from delay_lqr_ros.study.run import done_batches, run_study  # noqa: E402
 from delay_lqr_ros.study.spec import parse_spec  # noqa: E402
 from delay_lqr_ros.study.summary import read_results, summary  # noqa: E402
 
-SPEC = '''
-duration: 1.0
+SPEC = """
+duration: 0.5
 batch_size: 4
 seed: 3
 factors:
@@ -30,7 +30,7 @@ factors:
 ground_motions:
   - elcentro_1940_ns
   - synthetic: {count: 1, envelope: jennings}
-'''
+"""
 TIMEOUT = 120
 
 

@@ -10,6 +10,8 @@ start (rounded up), so that the segment transitions come from a table of
 T / resolution matrix exponentials per plant.
 """
 
+import functools
+
 import numpy as np
 
 from .discretization import NS_PER_S, SampleIntegrator, seconds_to_ns
@@ -56,14 +58,24 @@ def jittered_releases(delay, jitter, n_commands, sample_period, seed, kind='unif
     return np.maximum.accumulate(release)
 
 
-def _table(integrator, period_ns, resolution_ns):
-    """Return [F], [G], [w_ground], [w_slope] stacked for the durations i * resolution."""
-    steps = period_ns // resolution_ns
-    blocks = [integrator.segment(i * resolution_ns) if i else None for i in range(steps + 1)]
-    f, g, w_ground, w_slope = (np.stack([b[m] for b in blocks[1:]]) for m in range(4))
-    zero = [np.eye(f.shape[1])[None], np.zeros_like(g[:1]), np.zeros_like(w_ground[:1]),
-            np.zeros_like(w_slope[:1])]
-    return [np.concatenate([z, m]) for z, m in zip(zero, (f, g, w_ground, w_slope))]
+@functools.lru_cache(maxsize=32)
+def _table(building, period_ns, resolution_ns):
+    """Return [F], [G], [w_ground], [w_slope] stacked for the durations i * resolution.
+
+    The segment of i steps is the i-th power of the one-step transition of the
+    state [Z; u; ground; slope] (u and the slope constant, the ground a ramp).
+    """
+    a, b, e = building.state_space()
+    one = SampleIntegrator(a, b, e, resolution_ns / NS_PER_S).segment(resolution_ns)
+    n, r = one[1].shape
+    step = np.eye(n + r + 2)
+    step[:n] = np.hstack([one[0], one[1], one[2][:, None], one[3][:, None]])
+    step[n + r, n + r + 1] = resolution_ns / NS_PER_S
+    powers = [np.eye(n + r + 2)]
+    for _ in range(period_ns // resolution_ns):
+        powers.append(step @ powers[-1])
+    stack = np.stack(powers)[:, :n]
+    return stack[:, :, :n], stack[:, :, n:n + r], stack[:, :, n + r], stack[:, :, n + r + 1]
 
 
 def run_released(building, sample_period, ground, state_gain, history_gain, releases,
@@ -93,13 +105,11 @@ def run_released(building, sample_period, ground, state_gain, history_gain, rele
     recorded : ndarray of int, shape (C,)
     """
     n_samples = ground.size - 1
-    a, b, e = building.state_space()
     ca, da = building.absolute_acceleration_output()
-    integrator = SampleIntegrator(a, b, e, sample_period)
-    period_ns = integrator.period_ns
+    period_ns = seconds_to_ns(sample_period)
     if period_ns % resolution_ns:
         raise ValueError(f'sample period: expected a multiple of {resolution_ns} ns')
-    table = _table(integrator, period_ns, resolution_ns)
+    table = _table(building, period_ns, resolution_ns)
     steps = period_ns // resolution_ns
     cases, n, r = len(releases), building.n, building.r
     pad = max(1, history_gain.shape[2] // r)
