@@ -1,0 +1,95 @@
+"""Study throughput: cases/s in-process, on one and on two Dask workers, against plain core.batch.
+
+The study is a grid of 8 s episodes of the paper's building: 10 design delays
+x 10 delay errors x 3 stiffness scales x the three methods under ``--motions``
+synthetic records (11 by default: 9,900 cases), in batches of 64.  Printed:
+wall time and cases/s of each way of running it, the two-worker speed-up, the
+per-case cost against calling core.batch.simulate_cases on the same batches
+(the numerical work alone: no spec, Dask or Parquet), and what a 1,000,000-case
+study would take here and on a 100-worker cluster, extrapolated from the
+per-worker rate measured.
+
+    python bench/bench_study.py [--motions 11] [--duration 8]
+"""
+
+import argparse
+import os
+import pathlib
+import tempfile
+import time
+
+from delay_lqr_ros.core.batch import simulate_cases
+from delay_lqr_ros.study.cases import _design, expand, perturbed, task, task_ground
+from delay_lqr_ros.study.run import run_study
+from delay_lqr_ros.study.spec import parse_spec
+
+SPEC = """
+duration: {duration}
+batch_size: 64
+factors:
+  design_delay: {{from: 0.004, to: 0.04, count: 10}}
+  delay_error: {{from: -0.004, to: 0.004, count: 10}}
+  stiffness_scale: [0.95, 1.0, 1.05]
+ground_motions:
+  - synthetic: {{count: {motions}, seed: 100}}
+"""
+
+
+def plain_batch(study):
+    """Run every batch straight through core.batch (gains designed outside the clock)."""
+    setup = study.setup
+    q, r = tuple(setup.q.ravel()), tuple(setup.r.ravel())
+    work = []
+    for number in range(len(study.batches)):
+        item = task(study, number)
+        cases = item['cases']
+        designs = [_design(m, setup.building, setup.sample_period, q, r, float(d), 'predictor')
+                   for m, d in zip(cases['method'], cases['design_delay'])]
+        plant = perturbed(setup.building, 1.0, float(cases['stiffness_scale'][0]), 1.0)
+        work.append((plant, task_ground(study, item['ground_key']), designs, cases['delay']))
+    start = time.perf_counter()
+    for plant, ground, designs, delays in work:
+        simulate_cases(plant, setup.sample_period, ground, designs, delays, setup.force_limit)
+    return time.perf_counter() - start
+
+
+def timed(spec, **options):
+    with tempfile.TemporaryDirectory() as out:
+        start = time.perf_counter()
+        run_study(spec, pathlib.Path(out), progress=False, **options)
+        return time.perf_counter() - start
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--motions', type=int, default=11)
+    parser.add_argument('--duration', type=float, default=8.0)
+    args = parser.parse_args()
+    spec = parse_spec(SPEC.format(duration=args.duration, motions=args.motions),
+                      pathlib.Path('bench_study.yaml'))
+    study = expand(spec)
+    cases = study.n_cases
+    print(f'{cases} cases of {args.duration:g} s in {len(study.batches)} batches; '
+          f'{os.cpu_count()} cores; load average {os.getloadavg()[0]:.1f}')
+    rows = [('core.batch alone', plain_batch(study)),
+            ('study in-process', timed(spec, workers=0)),
+            ('study, 1 worker', timed(spec, workers=1)),
+            ('study, 2 workers', timed(spec, workers=2))]
+    print(f'{"run":<20} {"wall [s]":>9} {"cases/s":>8} {"ms/case":>8}')
+    for name, seconds in rows:
+        print(f'{name:<20} {seconds:>9.1f} {cases / seconds:>8.1f} {1000 * seconds / cases:>8.2f}')
+    times = dict(rows)
+    print(f'two-worker speed-up over one worker: '
+          f'{times["study, 1 worker"] / times["study, 2 workers"]:.2f}x')
+    print(f'per-case cost, in-process study / core.batch: '
+          f'{times["study in-process"] / times["core.batch alone"]:.2f}x; '
+          f'one worker / core.batch: {times["study, 1 worker"] / times["core.batch alone"]:.2f}x')
+    per_worker = cases / times['study, 1 worker']
+    here = 1e6 / (cases / times['study, 2 workers'])
+    print(f'1,000,000 cases: {here / 3600:.1f} h here (2 workers), '
+          f'{1e6 / (100 * per_worker) / 60:.0f} min on 100 workers of this speed '
+          f'(linear in workers, as the tasks are independent)')
+
+
+if __name__ == '__main__':
+    main()
