@@ -54,6 +54,7 @@ def plain_batch(study):
 
 
 def timed(spec, **options):
+    """Return the wall time [s] of a whole study run into a temporary folder."""
     with tempfile.TemporaryDirectory() as out:
         start = time.perf_counter()
         run_study(spec, pathlib.Path(out), progress=False, **options)
@@ -61,6 +62,7 @@ def timed(spec, **options):
 
 
 def main():
+    """Measure and print the table."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--motions', type=int, default=11)
     parser.add_argument('--duration', type=float, default=8.0)
