@@ -45,11 +45,11 @@ def plain_batch(study):
         cases = item['cases']
         designs = [_design(m, setup.building, setup.sample_period, q, r, float(d), 'predictor')
                    for m, d in zip(cases['method'], cases['design_delay'])]
-        plant = perturbed(setup.building, 1.0, float(cases['stiffness_scale'][0]), 1.0)
-        work.append((plant, task_ground(study, item['ground_key']), designs, cases['delay']))
+        plants = [perturbed(setup.building, 1.0, s, 1.0) for s in cases['stiffness_scale']]
+        work.append((plants, task_ground(study, item['ground_key']), designs, cases['delay']))
     start = time.perf_counter()
-    for plant, ground, designs, delays in work:
-        simulate_cases(plant, setup.sample_period, ground, designs, delays, setup.force_limit)
+    for plants, ground, designs, delays in work:
+        simulate_cases(plants, setup.sample_period, ground, designs, delays, setup.force_limit)
     return time.perf_counter() - start
 
 

@@ -6,6 +6,7 @@ import pytest
 from delay_lqr_ros.core.batch import (BatchError, delay_margins,
                                       design_gains, simulate_many, spectral_radii)
 from delay_lqr_ros.core.lqr import design_gain
+from delay_lqr_ros.core.model import ShearBuilding
 from delay_lqr_ros.core.simulation import is_diverged, simulate
 from delay_lqr_ros.core.stability import delay_margin, spectral_radius
 
@@ -59,6 +60,31 @@ def test_divergence_stops_a_case_like_the_single_run(setup, ground, design):
     batched = simulate_many(setup.building, T, ground, [d0, d0], [0.006, 0.0])
     assert_same_peaks(batched[0], result.peaks())
     assert batched[1]['stable']
+
+
+def test_each_case_may_integrate_its_own_building(setup, ground, design):
+    nominal = setup.building
+
+    def scaled(mass, stiffness, damping):
+        return ShearBuilding([m * mass for m in nominal.masses],
+                             [k * stiffness for k in nominal.stiffnesses],
+                             [c * damping for c in nominal.dampings], nominal.actuator_stories)
+
+    # Designed on the nominal model, run on perturbed ones (one diverges, as it leaves the
+    # batch the rows of the others must stay theirs).
+    cases = [(scaled(1.1, 1.0, 1.0), design(0.02), 0.019), (nominal, design(0.0), 0.006),
+             (scaled(1.0, 0.9, 1.2), design(0.0), 0.003), (scaled(0.9, 1.1, 0.8), None, 0.0),
+             (scaled(1.1, 1.0, 1.0), design(0.0105), 0.0105)]
+    batched = simulate_many([c[0] for c in cases], T, ground, [c[1] for c in cases],
+                            [c[2] for c in cases], 3000.0)
+    for (plant, d, delay), peaks in zip(cases, batched):
+        assert_same_peaks(peaks, simulate(plant, T, ground, d, delay, 3000.0).peaks())
+    assert not batched[1]['stable']
+    with pytest.raises(BatchError, match=r'building: expected one building or one per case'):
+        simulate_many([nominal], T, ground, [None, None], [0.0, 0.0])
+    two = ShearBuilding([1.0, 1.0], [1.0, 1.0], [0.0, 0.0], [1])
+    with pytest.raises(BatchError, match=r'building\[1\]: 2 stories and 1 actuators'):
+        simulate_many([nominal, two], T, ground, [None, None], [0.0, 0.0])
 
 
 def test_episode_without_samples(setup, design):

@@ -102,3 +102,19 @@ def test_a_bad_delay_is_refused():
     assert delay_ns(0.0015, 0.002) == 1_500_000
     with pytest.raises(DelayError, match='delay must be a finite number >= 0'):
         delay_ns(-0.001, 0.002)
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.lists(st.integers(0, 5 * P), min_size=0, max_size=8), st.sampled_from([1, 7, 100, P]))
+def test_rounded_durations_agree_with_the_rounding_queue(instants, resolution):
+    releases = sorted(instants)
+    queue = ForceQueue(-1, resolution_ns=resolution)
+    for i, release in enumerate(releases):
+        queue.push(release, i)
+    for k in range(5):
+        start = k * P
+        acting = [0] * (len(releases) + 1)
+        for duration, force in queue.segments(start, start + P):
+            acting[force + 1] += duration
+        relative = [-P] + [release - start for release in releases]
+        assert acting_durations(relative, P, resolution).tolist() == acting

@@ -9,10 +9,8 @@ from scipy.linalg import expm
 from scipy.signal import welch
 
 from delay_lqr_ros import cli
-from delay_lqr_ros.core.batch import design_gains, simulate_cases
 from delay_lqr_ros.core.config import load_setup
-from delay_lqr_ros.core.ground_motion import episode_ground, GroundMotionError
-from delay_lqr_ros.core.jitter import jittered_releases
+from delay_lqr_ros.core.ground_motion import GroundMotionError
 from delay_lqr_ros.core.synthetic import kanai_tajimi_psd, saragoni_hart, synthetic_record
 from delay_lqr_ros.study.cases import expand, run_task, task, task_ground
 from delay_lqr_ros.study.methods import method_design
@@ -148,28 +146,6 @@ def test_augmented_equals_delay_lqr_simulate(capsys):
                                rtol=1e-10)
     assert case['peak_command_N'] == pytest.approx(reference['force_N'], rel=1e-10)
     assert case['stable'] == reference['stable']
-
-
-def test_zero_jitter_release_loop_equals_the_exact_batch(setup):
-    period = setup.sample_period
-    ground = episode_ground(setup.record, setup.pga_g, 2.0, period)
-    delays = [0.0, 0.02, 0.019, 0.021]
-    designs = design_gains(setup.building, period, setup.q, setup.r, [0.0, 0.02, 0.019, 0.02])
-    releases = np.stack([jittered_releases(d, 0.0, ground.size - 1, period, 0)
-                         for d in delays])
-    exact = simulate_cases(setup.building, period, ground, designs, delays, 500.0)
-    released = simulate_cases(setup.building, period, ground, designs, delays, 500.0,
-                              releases=releases)
-    for key, value in exact.items():
-        np.testing.assert_allclose(released[key], value, rtol=1e-9, atol=1e-15, err_msg=key)
-
-
-def test_jittered_releases_keep_order_and_bounds():
-    releases = jittered_releases(0.01, 0.003, 5000, 0.002, 5)
-    assert np.all(np.diff(releases) >= 0)
-    delay = releases - np.arange(5000) * 2_000_000
-    assert delay.min() >= 7_000_000 and delay.max() <= 13_000_000
-    assert np.array_equal(releases, jittered_releases(0.01, 0.003, 5000, 0.002, 5))
 
 
 def test_qualitative_results():

@@ -15,15 +15,17 @@ and the gains dominate long sweeps.  Everything here runs with BLAS limited
 to one thread (see :mod:`.blas`).
 """
 
+from collections.abc import Sequence
+
 import numpy as np
 
 from .blas import blas_single_threaded
 from .discretization import NS_PER_S, SampleIntegrator
 from . import lqr
+from .force_schedule import acting_durations, delay_ns, delay_window
 from .jitter import run_released
 from .lqr import Design
 from .model import ShearBuilding
-from .force_schedule import acting_durations, delay_ns, delay_window
 from .simulation import is_diverged, peaks, saturate
 from .stability import delay_margin, spectral_radius
 
@@ -112,6 +114,22 @@ def _cases(designs, delays):
     return designs, delays
 
 
+def _plants(building, cases):
+    """Return the building of each of ``cases`` cases (one for all, or one per case)."""
+    if isinstance(building, ShearBuilding):
+        return [building] * cases
+    plants = list(building)
+    if len(plants) != cases:
+        raise BatchError(f'building: expected one building or one per case ({cases}), got '
+                         f'{len(plants)}')
+    for c, plant in enumerate(plants):
+        if (plant.n, plant.n_actuators) != (plants[0].n, plants[0].n_actuators):
+            raise BatchError(f'building[{c}]: {plant.n} stories and {plant.n_actuators} '
+                             f'actuators, expected {plants[0].n} and {plants[0].n_actuators} '
+                             'like building[0]')
+    return plants
+
+
 def _gains(designs, n_state, r, max_l):
     """Return the state gains (C, r, 2n) and the history gains padded to ``max_l``.
 
@@ -136,6 +154,8 @@ def _gains(designs, n_state, r, max_l):
 class _Segments:
     """Per-case transition matrices of the two force segments of a sample.
 
+    ``integrators`` holds each case's :class:`.discretization.SampleIntegrator`.
+
     Sample k sees U(k-l) and U(k-l+1) (see :func:`.force_schedule.delay_window`),
     acting for the durations :func:`.force_schedule.acting_durations` gives.
     Before the sample k = l - 1 there is no U(k-l+1): U(k-l) = 0 acts for T,
@@ -143,39 +163,42 @@ class _Segments:
     a whole-period case throughout.
     """
 
-    def __init__(self, integrator, actual_l, releases):
-        self._integrator = integrator
+    def __init__(self, integrators, actual_l, releases):
+        self._integrators = integrators
         self._releases = releases
-        period_ns = integrator.period_ns
+        period_ns = self.period_ns = integrators[0].period_ns
         cases = len(actual_l)
-        whole = integrator.segment(period_ns)
+        whole = integrators[0].segment(period_ns)
         self.fractional = bool(np.any(releases[:, 1] < period_ns))
         self.first = [np.empty((cases,) + np.shape(m)) for m in whole]
         self.second = [np.empty((cases,) + np.shape(m)) for m in whole]
         self.second_start = np.zeros(cases)
+        self.second_acts = np.zeros(cases, dtype=bool)
         self.index = np.arange(cases)
         self._set(self.index, np.array([[period_ns, 0]] * cases))
         self.split_at = np.where(releases[:, 1] < period_ns, np.maximum(actual_l - 1, 0), -1)
 
     def _set(self, rows, durations):
         for row, (head, tail) in zip(rows, durations.tolist()):
+            integrator = self._integrators[self.index[row]]
             for blocks, duration in ((self.first, head), (self.second, tail)):
-                for block, value in zip(blocks, self._integrator.segment(duration)):
+                for block, value in zip(blocks, integrator.segment(duration)):
                     block[row] = value
             self.second_start[row] = head / NS_PER_S
+            self.second_acts[row] = tail > 0
 
     def update(self, k):
         """Switch the fractional cases whose U(k-l+1) is first released within sample k."""
         rows = np.flatnonzero(self.split_at == k)
         if rows.size:
-            self._set(rows, acting_durations(self._releases[self.index[rows]],
-                                             self._integrator.period_ns))
+            self._set(rows, acting_durations(self._releases[self.index[rows]], self.period_ns))
 
     def keep(self, rows):
         """Drop every case but ``rows`` (a boolean mask)."""
         self.first = [block[rows] for block in self.first]
         self.second = [block[rows] for block in self.second]
         self.second_start = self.second_start[rows]
+        self.second_acts = self.second_acts[rows]
         self.split_at = self.split_at[rows]
         self.index = self.index[rows]
 
@@ -187,13 +210,17 @@ def _apply(segment, z, force, ground, slope):
             + w_ground * ground + w_slope * slope)
 
 
-def simulate_many(building: ShearBuilding, sample_period: float, ground, designs, delays,
-                  force_limit: float = 0.0, progress=None) -> list[dict]:
+def simulate_many(building: ShearBuilding | Sequence[ShearBuilding], sample_period: float,
+                  ground, designs, delays, force_limit: float = 0.0,
+                  progress=None) -> list[dict]:
     """Simulate many (design, actual delay) cases under one ground motion.
 
     Parameters
     ----------
-    building : ShearBuilding
+    building : ShearBuilding or sequence of ShearBuilding, length C
+        The building every case integrates, or each case's own (e.g. models
+        perturbed from the one the designs were made with), all with the
+        same stories and actuators.
     sample_period : float
         T [s].
     ground : array_like, shape (N + 1,)
@@ -224,8 +251,9 @@ def simulate_many(building: ShearBuilding, sample_period: float, ground, designs
     return results
 
 
-def simulate_cases(building, sample_period, ground, designs, delays, force_limit=0.0,
-                   progress=None, releases=None):
+def simulate_cases(building: ShearBuilding | Sequence[ShearBuilding], sample_period: float,
+                   ground, designs, delays, force_limit: float = 0.0, progress=None,
+                   releases=None) -> dict[str, np.ndarray]:
     """Simulate many cases under one ground motion; return every case's metrics as arrays.
 
     Parameters are those of :func:`simulate_many`, and
@@ -249,22 +277,23 @@ def simulate_cases(building, sample_period, ground, designs, delays, force_limit
         ``stable`` (C,): not diverged and spectral radius < 1.
     """
     designs, delays = _cases(designs, delays)
+    plants = _plants(building, len(designs))
     ground = np.asarray(ground, dtype=float)
     n_samples = ground.size - 1
     with blas_single_threaded():
         if releases is None:
-            maxima, squares, recorded = _run(building, sample_period, ground, designs, delays,
+            maxima, squares, recorded = _run(plants, sample_period, ground, designs, delays,
                                              force_limit, progress)
         else:
-            n_state, r = 2 * building.n, building.r
+            n_state, r = 2 * plants[0].n, plants[0].n_actuators
             pad = max([1] + [d.l for d in designs if d is not None])
             maxima, squares, recorded = run_released(
-                building, sample_period, ground, *_gains(designs, n_state, r, pad),
+                plants, sample_period, ground, *_gains(designs, n_state, r, pad),
                 np.asarray(releases, dtype=np.int64), force_limit)
         rho = np.zeros(len(designs))
-        for c, (design, delay) in enumerate(zip(designs, delays)):
+        for c, (plant, design, delay) in enumerate(zip(plants, designs, delays)):
             if design is not None:
-                rho[c] = spectral_radius(building, sample_period, design, delay)
+                rho[c] = spectral_radius(plant, sample_period, design, delay)
             if progress is not None:
                 progress(1)
     return {
@@ -276,7 +305,7 @@ def simulate_cases(building, sample_period, ground, designs, delays, force_limit
     }
 
 
-def _run(building, sample_period, ground, designs, delays, force_limit, progress):
+def _run(plants, sample_period, ground, designs, delays, force_limit, progress):
     """Run the sample loop; return the peaks, sums of squared drifts and samples recorded.
 
     The peaks are those of |drift|, |accel|, |U| and |applied force|, of
@@ -285,17 +314,19 @@ def _run(building, sample_period, ground, designs, delays, force_limit, progress
     """
     n_samples = ground.size - 1
     cases = len(designs)
-    a, b, e = building.state_space()
-    ca, da = building.absolute_acceleration_output()
-    integrator = SampleIntegrator(a, b, e, sample_period)
-    period_s = integrator.period_ns / NS_PER_S
-    n, r = building.n, building.n_actuators
-    actual_l, releases = delay_window([delay_ns(x, sample_period) for x in delays],
-                                      integrator.period_ns)
+    # One integrator and one output per distinct plant (the integrator caches segments).
+    distinct = {plant: (SampleIntegrator(*plant.state_space(), sample_period),
+                        plant.absolute_acceleration_output()) for plant in dict.fromkeys(plants)}
+    integrators = [distinct[plant][0] for plant in plants]
+    ca, da = (np.stack(m) for m in zip(*(distinct[plant][1] for plant in plants)))
+    period_ns = integrators[0].period_ns
+    period_s = period_ns / NS_PER_S
+    n, r = plants[0].n, plants[0].n_actuators
+    actual_l, releases = delay_window([delay_ns(x, sample_period) for x in delays], period_ns)
     # U(k) is kept at column pad + k; the zeros in front are the U(j < 0).
     pad = max([1, *actual_l] + [d.l for d in designs if d is not None])
     state_gain, history_gain = _gains(designs, 2 * n, r, pad)
-    segments = _Segments(integrator, actual_l, releases)
+    segments = _Segments(integrators, actual_l, releases)
     commands = np.zeros((cases, pad + n_samples + 1, r))
     z = np.zeros((cases, 2 * n))
     live = np.arange(cases)
@@ -312,6 +343,7 @@ def _run(building, sample_period, ground, designs, delays, force_limit, progress
                 full[live[diverged]] = part[diverged]
             keep = ~diverged
             live, z, actual_l, commands = live[keep], z[keep], actual_l[keep], commands[keep]
+            ca, da = ca[keep], da[keep]
             state_gain, history_gain = state_gain[keep], history_gain[keep]
             working = [part[keep] for part in working]
             segments.keep(keep)
@@ -327,14 +359,15 @@ def _run(building, sample_period, ground, designs, delays, force_limit, progress
         np.maximum(working[2], np.abs(u), out=working[2])
         rows = np.arange(live.size)
         first = saturate(commands[rows, pad + k - actual_l], force_limit)
-        np.maximum(working[1], np.abs(z @ ca.T + first @ da.T), out=working[1])
+        accel = (ca @ z[:, :, None])[:, :, 0] + (da @ first[:, :, None])[:, :, 0]
+        np.maximum(working[1], np.abs(accel), out=working[1])
         np.maximum(working[3], np.abs(first), out=working[3])
         slope = (ground[k + 1] - ground[k]) / period_s
         z = _apply(segments.first, z, first, ground[k], slope)
         if segments.fractional:
             second = saturate(commands[rows, pad + k - actual_l + 1], force_limit)
-            acting = (segments.second_start > 0)[:, None]
-            np.maximum(working[3], np.abs(second) * acting, out=working[3])
+            np.maximum(working[3], np.abs(second) * segments.second_acts[:, None],
+                       out=working[3])
             z = _apply(segments.second, z, second,
                        (ground[k] + slope * segments.second_start)[:, None], slope)
         if progress is not None and (k + 1) % _PROGRESS_EVERY == 0:

@@ -94,7 +94,7 @@ class ForceQueue:
         return segments
 
 
-def acting_durations(release_ns, period_ns: int) -> np.ndarray:
+def acting_durations(release_ns, period_ns: int, resolution_ns: int = 1) -> np.ndarray:
     """Return how long each of m forces acts within a sample.
 
     Parameters
@@ -105,6 +105,10 @@ def acting_durations(release_ns, period_ns: int) -> np.ndarray:
         need not be ordered: a force released after a newer one never acts).
     period_ns : int
         Sampling period T [ns].
+    resolution_ns : int
+        Release instants within the sample are rounded up to a multiple of
+        it from the sample start, as :class:`ForceQueue` does; 1 keeps them
+        exact.
 
     Returns
     -------
@@ -114,6 +118,8 @@ def acting_durations(release_ns, period_ns: int) -> np.ndarray:
         the sample start (release_ns[..., 0] <= 0).
     """
     release = np.asarray(release_ns, dtype=np.int64)
+    if resolution_ns != 1:
+        release = -(-release // resolution_ns) * resolution_ns
     # Force i acts from its release until the first release of a newer force.
     newer = np.minimum.accumulate(release[..., ::-1], axis=-1)[..., ::-1]
     until = np.concatenate([newer[..., 1:], np.full(release.shape[:-1] + (1,), period_ns)],

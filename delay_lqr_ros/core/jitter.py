@@ -3,11 +3,12 @@
 Command U(k), issued at kT, reaches the structure at its release instant
 kT + lambda_k.  With jitter each command has its own delay, drawn per command;
 releases never reorder (a command is released no earlier than the one before
-it, as a FIFO link delivers them), so a sample [jT, (j+1)T) sees the force
-acting at its start and then every command released within it, in order.
-The switch instants are kept on a grid of ``resolution_ns`` from the sample
-start (rounded up), so that the segment transitions come from a table of
-T / resolution matrix exponentials per plant.
+it, as a FIFO link delivers them).  Which command acts when within a sample is
+:func:`.force_schedule.acting_durations`' rule, the one the plant node and the
+reference simulation follow, with the switch instants rounded up to
+``resolution_ns`` from the sample start (as :class:`.force_schedule.ForceQueue`
+rounds them), so that the segment transitions come from a table of
+T / resolution + 1 durations per plant.
 """
 
 import functools
@@ -15,6 +16,7 @@ import functools
 import numpy as np
 
 from .discretization import NS_PER_S, SampleIntegrator, seconds_to_ns
+from .force_schedule import acting_durations
 from .simulation import is_diverged, saturate
 
 RESOLUTION_NS = 10_000
@@ -78,13 +80,39 @@ def _table(building, period_ns, resolution_ns):
     return stack[:, :, :n], stack[:, :, n:n + r], stack[:, :, n + r], stack[:, :, n + r + 1]
 
 
-def run_released(building, sample_period, ground, state_gain, history_gain, releases,
+def _candidates(releases, period_ns):
+    """Return the commands that may act within each sample, and their release instants.
+
+    Sample j sees the newest command released by jT and those released
+    within [jT, (j+1)T).
+
+    Returns
+    -------
+    index : ndarray of int, shape (C, N, w)
+        Command numbers, consecutive from that newest one (-1: before U(0),
+        a zero force); the later ones may be released after the sample.
+    release : ndarray of int, shape (C, N, w)
+        Their release instants [ns] relative to jT.
+    """
+    cases, n_samples = releases.shape
+    starts = np.arange(n_samples) * period_ns
+    newest = np.stack([np.searchsorted(row, starts, 'right') - 1 for row in releases])
+    within = np.stack([np.searchsorted(row, starts + period_ns, 'left') - 1 for row in releases])
+    index = newest[:, :, None] + np.arange(int(np.max(within - newest)) + 1)
+    never = np.iinfo(np.int64).max // 2
+    padded = np.concatenate([np.full((cases, 1), -period_ns), releases,
+                             np.full((cases, index.shape[2]), never)], axis=1)
+    return index, padded[np.arange(cases)[:, None, None], index + 1] - starts[:, None]
+
+
+def run_released(plants, sample_period, ground, state_gain, history_gain, releases,
                  force_limit, resolution_ns=RESOLUTION_NS):
     """Run the batch's sample loop with a release instant for every command.
 
     Parameters
     ----------
-    building : ShearBuilding
+    plants : sequence of ShearBuilding, length C
+        The building each case integrates.
     sample_period : float
         T [s]; a multiple of ``resolution_ns``.
     ground : ndarray, shape (N + 1,)
@@ -105,20 +133,22 @@ def run_released(building, sample_period, ground, state_gain, history_gain, rele
     recorded : ndarray of int, shape (C,)
     """
     n_samples = ground.size - 1
-    ca, da = building.absolute_acceleration_output()
     period_ns = seconds_to_ns(sample_period)
     if period_ns % resolution_ns:
         raise ValueError(f'sample period: expected a multiple of {resolution_ns} ns')
-    table = _table(building, period_ns, resolution_ns)
-    steps = period_ns // resolution_ns
-    cases, n, r = len(releases), building.n, building.r
+    distinct = list(dict.fromkeys(plants))
+    which = np.array([distinct.index(p) for p in plants])
+    tables = [np.stack(m) for m in zip(*(_table(p, period_ns, resolution_ns)
+                                         for p in distinct))]
+    outputs = [p.absolute_acceleration_output() for p in plants]
+    ca, da = (np.stack(m) for m in zip(*outputs))
+    index, release = _candidates(releases, period_ns)
+    steps = acting_durations(release, period_ns, resolution_ns) // resolution_ns
+    offsets = np.cumsum(steps, axis=2) - steps
+    cases, n, r = len(releases), plants[0].n, plants[0].r
     pad = max(1, history_gain.shape[2] // r)
-    commands = np.zeros((cases, pad + n_samples, r))
-    starts = np.arange(n_samples + 1) * period_ns
-    # acting[c, j]: the last command released by jT (-1: none yet), before[c, j]: by (j+1)T-.
-    acting = np.stack([np.searchsorted(row, starts, 'right') - 1 for row in releases])
-    before = np.stack([np.searchsorted(row, starts[1:], 'left') - 1 for row in releases])
-    width = int(np.max(before - acting[:, :-1])) + 1
+    # U(k) at column pad + k: zeros before U(0) and for the commands not issued yet.
+    commands = np.zeros((cases, pad + n_samples + index.shape[2], r))
     z = np.zeros((cases, 2 * n))
     maxima = [np.zeros((cases, n)), np.zeros((cases, n)), np.zeros((cases, r)),
               np.zeros((cases, r))]
@@ -127,6 +157,7 @@ def run_released(building, sample_period, ground, state_gain, history_gain, rele
     live = np.ones(cases, dtype=bool)
     rows = np.arange(cases)
     slope_scale = NS_PER_S / period_ns
+    step_s = resolution_ns / NS_PER_S
     for j in range(n_samples):
         diverged = live & is_diverged(z)
         if np.any(diverged):
@@ -143,27 +174,18 @@ def run_released(building, sample_period, ground, state_gain, history_gain, rele
         commands[:, pad + j] = u
         np.maximum(maxima[2], np.abs(u), out=maxima[2])
         slope = (ground[j + 1] - ground[j]) * slope_scale
-        start = np.zeros(cases, dtype=np.int64)
-        for s in range(width):
-            index = acting[:, j] + s
-            valid = index <= np.maximum(before[:, j], acting[:, j])
-            following = np.minimum(index + 1, n_samples - 1)
-            switch = index + 1 <= before[:, j]
-            end = np.where(switch, -(-(releases[rows, following] - starts[j]) // resolution_ns),
-                           steps)
-            end = np.clip(end, start, steps)
-            duration = np.where(valid, end - start, 0)
-            taken = np.minimum(index, j)
-            force = saturate(commands[rows, pad + taken], force_limit) * (index >= 0)[:, None]
+        for s in range(index.shape[2]):
+            duration = steps[:, j, s]
+            if s and not duration.any():
+                continue
+            force = saturate(commands[rows, pad + index[:, j, s]], force_limit)
             if s == 0:
-                np.maximum(maxima[1], np.abs(z @ ca.T + force @ da.T) * live[:, None],
-                           out=maxima[1])
-            np.maximum(maxima[3], np.abs(force) * (valid & (duration > 0))[:, None],
-                       out=maxima[3])
-            f, g, w_ground, w_slope = (m[duration] for m in table)
-            at = ground[j] + slope * start * (resolution_ns / NS_PER_S)
+                accel = (ca @ z[:, :, None])[:, :, 0] + (da @ force[:, :, None])[:, :, 0]
+                np.maximum(maxima[1], np.abs(accel) * live[:, None], out=maxima[1])
+            np.maximum(maxima[3], np.abs(force) * ((duration > 0) & live)[:, None], out=maxima[3])
+            f, g, w_ground, w_slope = (m[which, duration] for m in tables)
+            at = ground[j] + slope * offsets[:, j, s] * step_s
             z = ((f @ z[:, :, None])[:, :, 0] + (g @ force[:, :, None])[:, :, 0]
                  + w_ground * at[:, None] + w_slope * slope)
-            start = np.where(valid, end, start)
         z[~live] = 0.0
     return maxima, squares, recorded

@@ -2,10 +2,12 @@
 
 Every scenario (a combination of factor levels and a ground motion) is run
 with every method, so the methods meet the same scenarios (and the same
-jitter draws).  Cases that share a ground motion, a PGA and a plant are
-batched together, ``batch_size`` at most, in a fixed order: a batch's number
+jitter draws).  Cases that share a ground motion and a PGA are batched
+together, ``batch_size`` at most, in a fixed order: a batch's number
 identifies the same cases each time the spec is expanded, which is what
-``--resume`` relies on.
+``--resume`` relies on.  Each case integrates its own (perturbed) plant, so a
+Monte Carlo study of continuous model-error factors batches as well as a
+grid.
 """
 
 from dataclasses import dataclass
@@ -26,7 +28,7 @@ from .spec import DEFAULTS, FACTORS, SpecError
 
 COLUMNS = ('case', 'scenario', 'method', 'motion', 'pga_g', 'design_delay', 'delay',
            'delay_error', 'delay_jitter', 'mass_scale', 'stiffness_scale', 'damping_scale')
-_GROUP = ('motion', 'pga_g', 'mass_scale', 'stiffness_scale', 'damping_scale')
+_GROUP = ('motion', 'pga_g')
 
 
 @dataclass(frozen=True)
@@ -240,8 +242,9 @@ def run_task(work, ground):
     """
     setup, cases = work['setup'], work['cases']
     nominal = setup.building
-    plant = perturbed(nominal, *(float(cases[k][0]) for k in
-                                 ('mass_scale', 'stiffness_scale', 'damping_scale')))
+    scales = zip(*(cases[k].tolist() for k in ('mass_scale', 'stiffness_scale',
+                                               'damping_scale')))
+    plants = [perturbed(nominal, *s) for s in scales]
     q, r = tuple(np.ravel(setup.q)), tuple(np.ravel(setup.r))
     designs = [_design(m, nominal, setup.sample_period, q, r, float(d), work['synthesis'])
                for m, d in zip(cases['method'], cases['design_delay'])]
@@ -253,7 +256,7 @@ def run_task(work, ground):
             jittered_releases(d, x, n_samples, setup.sample_period, (work['seed'], int(s)),
                               work['jitter'])
             for d, x, s in zip(cases['delay'], cases['delay_jitter'], cases['scenario'])])
-    metrics = simulate_cases(plant, setup.sample_period, ground, designs, cases['delay'],
+    metrics = simulate_cases(plants, setup.sample_period, ground, designs, cases['delay'],
                              setup.force_limit, releases=releases)
     out = {name: values.tolist() for name, values in cases.items()}
     out.update({
