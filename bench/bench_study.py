@@ -38,12 +38,12 @@ ground_motions:
 def plain_batch(study):
     """Run every batch straight through core.batch (gains designed outside the clock)."""
     setup = study.setup
-    q, r = tuple(setup.q.ravel()), tuple(setup.r.ravel())
+    Q, R = tuple(setup.Q.ravel()), tuple(setup.R.ravel())
     work = []
     for number in range(len(study.batches)):
         item = task(study, number)
         cases = item['cases']
-        designs = [_design(m, setup.building, setup.sample_period, q, r, float(d), 'predictor')
+        designs = [_design(m, setup.building, setup.sample_period, Q, R, float(d), 'predictor')
                    for m, d in zip(cases['method'], cases['design_delay'])]
         plants = [perturbed(setup.building, 1.0, s, 1.0) for s in cases['stiffness_scale']]
         work.append((plants, task_ground(study, item['ground_key']), designs, cases['delay']))

@@ -23,7 +23,7 @@ def reference(plant, period, ground, design, releases, force_limit):
     """Run one case sample by sample: the plant node's ForceQueue and exact integration."""
     ca, da = plant.absolute_acceleration_output()
     integrator = SampleIntegrator(*plant.state_space(), period, ca, da)
-    n, r = plant.n, plant.r
+    n, r = plant.n, plant.n_actuators
     law = DelayCompensatedLaw(design, 2 * n, r)
     queue = ForceQueue(np.zeros(r), resolution_ns=RESOLUTION_NS)
     z = np.zeros(2 * n)
@@ -52,7 +52,7 @@ def test_jittered_cases_equal_the_per_sample_reference(setup):
              (0.012, 0.002, 'normal', 0.012, scaled(setup.building, stiffness=1.05)),
              (0.0015, 0.001, 'uniform', 0.0, scaled(setup.building, mass=0.95)),
              (0.0, 0.0, 'uniform', 0.0, setup.building)]
-    designs = design_gains(setup.building, period, setup.q, setup.r, [c[3] for c in cases])
+    designs = design_gains(setup.building, period, setup.Q, setup.R, [c[3] for c in cases])
     releases = np.stack([jittered_releases(d, x, n_commands, period, c, kind)
                          for c, (d, x, kind, _, _) in enumerate(cases)])
     assert np.bincount(releases[0] // 2_000_000).max() >= 3
@@ -70,7 +70,7 @@ def test_zero_jitter_equals_the_exact_batch(setup, force_limit):
     period = setup.sample_period
     ground = episode_ground(setup.record, setup.pga_g, 2.0, period)
     delays = [0.0, 0.02, 0.019, 0.021, 0.006]
-    designs = design_gains(setup.building, period, setup.q, setup.r,
+    designs = design_gains(setup.building, period, setup.Q, setup.R,
                            [0.0, 0.02, 0.019, 0.02, 0.0])
     releases = np.stack([jittered_releases(d, 0.0, ground.size - 1, period, 0)
                          for d in delays])

@@ -121,12 +121,12 @@ def test_latency_method_is_wpilibs_formula_by_hand(setup):
     block[:n, :n], block[:n, n:] = a, b
     phi = expm(block * period)
     f, g = phi[:n, :n], phi[:n, n:]
-    plain = method_design('none', building, period, setup.q, setup.r, 0.01).gain
+    plain = method_design('none', building, period, setup.Q, setup.R, 0.01).gain
     closed = f - g @ plain
-    two = method_design('latency', building, period, setup.q, setup.r, 2 * period)
+    two = method_design('latency', building, period, setup.Q, setup.R, 2 * period)
     np.testing.assert_allclose(two.gain, plain @ closed @ closed, rtol=1e-9)
     assert two.l == 0
-    half = method_design('latency', building, period, setup.q, setup.r, period / 2).gain
+    half = method_design('latency', building, period, setup.Q, setup.R, period / 2).gain
     # The principal square root of F - G K through its eigenvectors.
     values, vectors = np.linalg.eig(closed)
     root = (vectors @ np.diag(np.sqrt(values)) @ np.linalg.inv(vectors)).real

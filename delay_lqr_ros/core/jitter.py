@@ -145,7 +145,7 @@ def run_released(plants, sample_period, ground, state_gain, history_gain, releas
     index, release = _candidates(releases, period_ns)
     steps = acting_durations(release, period_ns, resolution_ns) // resolution_ns
     offsets = np.cumsum(steps, axis=2) - steps
-    cases, n, r = len(releases), plants[0].n, plants[0].r
+    cases, n, r = len(releases), plants[0].n, plants[0].n_actuators
     pad = max(1, history_gain.shape[2] // r)
     # U(k) at column pad + k: zeros before U(0) and for the commands not issued yet.
     commands = np.zeros((cases, pad + n_samples + index.shape[2], r))

@@ -216,10 +216,10 @@ def perturbed(building, mass_scale, stiffness_scale, damping_scale):
 
 
 @functools.lru_cache(maxsize=512)
-def _design(name, building, period, q, r, design_delay, synthesis):
-    shape = (int(round(len(q) ** 0.5)),) * 2
-    return method_design(name, building, period, np.reshape(q, shape),
-                         np.reshape(r, (building.r, building.r)), design_delay, synthesis)
+def _design(name, building, period, Q, R, design_delay, synthesis):
+    shape = (int(round(len(Q) ** 0.5)),) * 2
+    return method_design(name, building, period, np.reshape(Q, shape),
+                         np.reshape(R, (building.n_actuators,) * 2), design_delay, synthesis)
 
 
 def run_task(work, ground):
@@ -245,8 +245,8 @@ def run_task(work, ground):
     scales = zip(*(cases[k].tolist() for k in ('mass_scale', 'stiffness_scale',
                                                'damping_scale')))
     plants = [perturbed(nominal, *s) for s in scales]
-    q, r = tuple(np.ravel(setup.q)), tuple(np.ravel(setup.r))
-    designs = [_design(m, nominal, setup.sample_period, q, r, float(d), work['synthesis'])
+    Q, R = tuple(np.ravel(setup.Q)), tuple(np.ravel(setup.R))
+    designs = [_design(m, nominal, setup.sample_period, Q, R, float(d), work['synthesis'])
                for m, d in zip(cases['method'], cases['design_delay'])]
     n_samples = len(ground) - 1
     releases = None

@@ -58,7 +58,7 @@ def latency_compensated(gain, f, g, delay, sample_period):
     return gain @ power
 
 
-def method_design(name, building, sample_period, q, r, design_delay, synthesis='predictor'):
+def method_design(name, building, sample_period, Q, R, design_delay, synthesis='predictor'):
     """Return the controller of one method for one design delay.
 
     Parameters
@@ -68,8 +68,8 @@ def method_design(name, building, sample_period, q, r, design_delay, synthesis='
         The nominal model the controller is designed with.
     sample_period : float
         T [s].
-    q : ndarray, shape (2n, 2n)
-    r : ndarray, shape (r, r)
+    Q : ndarray, shape (2n, 2n)
+    R : ndarray, shape (r, r)
     design_delay : float
         Delay [s] the controller is designed for (unused by ``none``).
     synthesis : {'predictor', 'dare'}
@@ -81,10 +81,10 @@ def method_design(name, building, sample_period, q, r, design_delay, synthesis='
         A design with l = 0 for ``none`` and ``latency`` (state feedback only).
     """
     if name == 'augmented':
-        return design_gain(building, sample_period, q, r, design_delay, synthesis)
+        return design_gain(building, sample_period, Q, R, design_delay, synthesis)
     if name not in METHODS:
         raise MethodError(f'method: expected one of {METHODS}, got {name!r}')
-    plain = design_gain(building, sample_period, q, r, 0.0)
+    plain = design_gain(building, sample_period, Q, R, 0.0)
     if name == 'none' or design_delay == 0.0:
         return plain
     a, b, _ = building.state_space()
