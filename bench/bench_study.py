@@ -47,18 +47,18 @@ def plain_batch(study):
                    for m, d in zip(cases['method'], cases['design_delay'])]
         plants = [perturbed(setup.building, 1.0, s, 1.0) for s in cases['stiffness_scale']]
         work.append((plants, task_ground(study, item['ground_key']), designs, cases['delay']))
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     for plants, ground, designs, delays in work:
         simulate_cases(plants, setup.sample_period, ground, designs, delays, setup.force_limit)
-    return time.perf_counter() - start
+    return time.perf_counter() - start, time.process_time() - cpu
 
 
 def timed(spec, **options):
-    """Return the wall time [s] of a whole study run into a temporary folder."""
+    """Return the wall and this process's CPU time [s] of a whole study run."""
     with tempfile.TemporaryDirectory() as out:
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), time.process_time()
         run_study(spec, pathlib.Path(out), progress=False, **options)
-        return time.perf_counter() - start
+        return time.perf_counter() - start, time.process_time() - cpu
 
 
 def main():
@@ -73,14 +73,20 @@ def main():
     cases = study.n_cases
     print(f'{cases} cases of {args.duration:g} s in {len(study.batches)} batches; '
           f'{os.cpu_count()} cores; load average {os.getloadavg()[0]:.1f}')
-    rows = [('core.batch alone', plain_batch(study)),
-            ('study in-process', timed(spec, workers=0)),
-            ('study, 1 worker', timed(spec, workers=1)),
-            ('study, 2 workers', timed(spec, workers=2))]
-    print(f'{"run":<20} {"wall [s]":>9} {"cases/s":>8} {"ms/case":>8}')
-    for name, seconds in rows:
-        print(f'{name:<20} {seconds:>9.1f} {cases / seconds:>8.1f} {1000 * seconds / cases:>8.2f}')
-    times = dict(rows)
+    # Each row as soon as it is measured, with the load average of the last minute then; CPU
+    # is this process's (the in-process rows' own cost, whatever else loads the machine).
+    print(f'{"run":<20} {"wall [s]":>9} {"cases/s":>8} {"ms/case":>8} {"CPU [s]":>8} '
+          f'{"load":>5}', flush=True)
+    runs = [('core.batch alone', lambda: plain_batch(study)),
+            ('study in-process', lambda: timed(spec, workers=0)),
+            ('study, 1 worker', lambda: timed(spec, workers=1)),
+            ('study, 2 workers', lambda: timed(spec, workers=2))]
+    times = {}
+    for name, run in runs:
+        seconds, cpu = run()
+        times[name] = seconds
+        print(f'{name:<20} {seconds:>9.1f} {cases / seconds:>8.1f} {1000 * seconds / cases:>8.2f}'
+              f' {cpu:>8.1f} {os.getloadavg()[0]:>5.1f}', flush=True)
     print(f'two-worker speed-up over one worker: '
           f'{times["study, 1 worker"] / times["study, 2 workers"]:.2f}x')
     print(f'per-case cost, in-process study / core.batch: '

@@ -1,5 +1,6 @@
 """A study on Dask: in-process, LocalCluster, a real cluster, a killed worker, resume."""
 
+import contextlib
 import os
 import signal
 import subprocess
@@ -32,6 +33,29 @@ ground_motions:
   - synthetic: {count: 1, envelope: jennings}
 """
 TIMEOUT = 120
+TEST_TIMEOUT = 300
+"""Seconds a test (or a module fixture) may take before it fails: a hung cluster fails the test."""
+
+
+@contextlib.contextmanager
+def time_limit(seconds=TEST_TIMEOUT):
+    """Raise TimeoutError in the block after ``seconds`` (SIGALRM, main thread)."""
+    def expire(signum, frame):
+        raise TimeoutError(f'took longer than {seconds} s')
+
+    previous = signal.signal(signal.SIGALRM, expire)
+    signal.alarm(seconds)
+    try:
+        yield
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, previous)
+
+
+@pytest.fixture(autouse=True)
+def bounded():
+    with time_limit():
+        yield
 
 
 @pytest.fixture(scope='module')
@@ -44,7 +68,8 @@ def spec(tmp_path_factory):
 @pytest.fixture(scope='module')
 def reference(spec, tmp_path_factory):
     out = tmp_path_factory.mktemp('inprocess')
-    report = run_study(spec, out, workers=0)
+    with time_limit():
+        report = run_study(spec, out, workers=0)
     assert report == {'cases': 48, 'batches': 12, 'ran': 12}
     return read_results(out)
 
@@ -57,12 +82,15 @@ def assert_same(results, reference):
 
 @pytest.fixture(scope='module')
 def local_cluster():
-    cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host='127.0.0.1',
-                           dashboard_address=None)
-    client = Client(cluster)
-    yield client
-    client.close()
-    cluster.close()
+    with time_limit():
+        cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                               host='127.0.0.1', dashboard_address=None)
+    try:
+        client = Client(cluster, timeout=60)
+        yield client
+        client.close()
+    finally:
+        cluster.close()
 
 
 def test_local_cluster_of_two_gives_the_in_process_results(spec, reference, local_cluster,
