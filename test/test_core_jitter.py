@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from delay_lqr_ros.core.batch import design_gains, simulate_cases
+from delay_lqr_ros.core.batch import BatchError, design_gains, simulate_cases
 from delay_lqr_ros.core.controller import DelayCompensatedLaw
 from delay_lqr_ros.core.discretization import SampleIntegrator
 from delay_lqr_ros.core.force_schedule import ForceQueue
@@ -93,3 +93,22 @@ def test_jittered_releases_keep_order_and_bounds():
     assert np.array_equal(releases, jittered_releases(0.01, 0.003, 5000, 0.002, 5))
     with pytest.raises(ValueError, match='jitter: expected one of'):
         jittered_releases(0.01, 0.003, 5, 0.002, 5, kind='triangular')
+
+
+def test_bad_releases_are_refused_naming_the_case(setup):
+    period = setup.sample_period
+    ground = np.zeros(11)
+    designs = design_gains(setup.building, period, setup.Q, setup.R, [0.0, 0.0])
+    good = np.stack([jittered_releases(0.001, 0.0, 10, period, 0)] * 2)
+    with pytest.raises(BatchError, match=r'releases: expected integers \[ns\] of shape \(2, 10\)'):
+        simulate_cases(setup.building, period, ground, designs, [0.0, 0.0], releases=good[:, 1:])
+    with pytest.raises(BatchError, match=r'releases: expected integers'):
+        simulate_cases(setup.building, period, ground, designs, [0.0, 0.0],
+                       releases=good.astype(float))
+    bad = good.copy()
+    bad[1, 5] = bad[1, 3]
+    with pytest.raises(BatchError, match=r'releases\[1\]: a command released before'):
+        simulate_cases(setup.building, period, ground, designs, [0.0, 0.0], releases=bad)
+    empty = simulate_cases(setup.building, period, ground[:1], designs, [0.0, 0.0],
+                           releases=good[:, :0])
+    assert empty['samples'].tolist() == [0, 0] and not empty['drift_m'].any()

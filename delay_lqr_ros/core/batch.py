@@ -130,6 +130,19 @@ def _plants(building, cases):
     return plants
 
 
+def _releases(releases, cases, n_samples):
+    """Return the release instants as int64 (C, N), after checking their shape and order."""
+    releases = np.asarray(releases)
+    if releases.shape != (cases, n_samples) or not np.issubdtype(releases.dtype, np.integer):
+        raise BatchError(f'releases: expected integers [ns] of shape ({cases}, {n_samples}) '
+                         f'(cases, samples), got {releases.dtype} of shape {releases.shape}')
+    late = np.flatnonzero(np.any(np.diff(releases, axis=1) < 0, axis=1))
+    if late.size:
+        raise BatchError(f'releases[{late[0]}]: a command released before the one issued '
+                         'before it (releases must not decrease)')
+    return releases.astype(np.int64)
+
+
 def _gains(designs, n_state, r, max_l):
     """Return the state gains (C, r, 2n) and the history gains padded to ``max_l``.
 
@@ -289,7 +302,9 @@ def simulate_cases(building: ShearBuilding | Sequence[ShearBuilding], sample_per
             pad = max([1] + [d.l for d in designs if d is not None])
             maxima, squares, recorded = run_released(
                 plants, sample_period, ground, *_gains(designs, n_state, r, pad),
-                np.asarray(releases, dtype=np.int64), force_limit)
+                _releases(releases, len(designs), n_samples), force_limit)
+            if progress is not None:
+                progress(n_samples)
         rho = np.zeros(len(designs))
         for c, (plant, design, delay) in enumerate(zip(plants, designs, delays)):
             if design is not None:

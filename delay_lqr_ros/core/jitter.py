@@ -98,7 +98,7 @@ def _candidates(releases, period_ns):
     starts = np.arange(n_samples) * period_ns
     newest = np.stack([np.searchsorted(row, starts, 'right') - 1 for row in releases])
     within = np.stack([np.searchsorted(row, starts + period_ns, 'left') - 1 for row in releases])
-    index = newest[:, :, None] + np.arange(int(np.max(within - newest)) + 1)
+    index = newest[:, :, None] + np.arange(int(np.max(within - newest, initial=0)) + 1)
     never = np.iinfo(np.int64).max // 2
     padded = np.concatenate([np.full((cases, 1), -period_ns), releases,
                              np.full((cases, index.shape[2]), never)], axis=1)
