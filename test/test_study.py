@@ -72,7 +72,10 @@ def test_grid_crosses_every_level_with_every_method():
 def test_monte_carlo_is_seeded_and_within_the_distributions():
     text = ('sampling: monte_carlo\nsamples: 200\nseed: {}\nduration: 1\nfactors: '
             '{{design_delay: {{uniform: [0.01, 0.02]}}, mass_scale: {{normal: [1, 0.05]}}}}')
-    first, again, other = (expand(parse_spec(text.format(s))).cases for s in (3, 3, 4))
+    studies = [expand(parse_spec(text.format(s))) for s in (3, 3, 4)]
+    first, again, other = (study.cases for study in studies)
+    # Continuous model-error factors: each case its own plant, batched all the same.
+    assert len(studies[0].batches) == -(-600 // 64)
     assert np.array_equal(first['design_delay'], again['design_delay'])
     assert not np.array_equal(first['design_delay'], other['design_delay'])
     assert 0.01 <= first['design_delay'].min() and first['design_delay'].max() <= 0.02
