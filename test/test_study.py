@@ -148,6 +148,7 @@ def test_augmented_equals_delay_lqr_simulate(capsys):
     np.testing.assert_allclose(np.array(case['accel_m_s2']) * 100, reference['accel_cm_s2'],
                                rtol=1e-10)
     assert case['peak_command_N'] == pytest.approx(reference['force_N'], rel=1e-10)
+    assert case['peak_applied_N'] == pytest.approx(reference['applied_force_N'], rel=1e-10)
     assert case['stable'] == reference['stable']
 
 

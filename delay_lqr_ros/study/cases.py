@@ -58,7 +58,10 @@ class Study:
         return len(self.cases['case'])
 
 
-def _motions(spec, duration, period):
+def _motions(spec, setup):
+    if not spec.ground_motions:
+        motion = load_record(setup.record)
+        return {motion.name: motion}
     motions = {}
     for i, (kind, value) in enumerate(spec.ground_motions):
         where = f'ground_motions[{i}]'
@@ -77,10 +80,10 @@ def _motions(spec, duration, period):
         else:
             options = dict(value)
             count, seed = options.pop('count'), options.pop('seed')
-            length = options.pop('duration', duration)
+            length = options.pop('duration', setup.duration)
             envelope = options.pop('envelope', 'saragoni_hart')
             extra = options.pop('envelope_options', None)
-            found = [synthetic_record(length, period, seed + j, envelope=envelope,
+            found = [synthetic_record(length, setup.sample_period, seed + j, envelope=envelope,
                                       envelope_options=extra, name=f'kt-{seed + j}', **options)
                      for j in range(count)]
         for motion in found:
@@ -132,7 +135,7 @@ def expand(spec):
                if getattr(spec, k) is not None}
     setup = setup.with_changes(**changes)
     episode_samples(setup.duration, setup.sample_period)
-    motions = _motions(spec, setup.duration, setup.sample_period)
+    motions = _motions(spec, setup)
     factors = _levels(spec, setup)
     names = list(factors)
     if spec.sampling == 'grid':

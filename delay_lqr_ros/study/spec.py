@@ -18,8 +18,8 @@ Example (every key but ``factors`` has a default)::
       stiffness_scale: 1.0
       damping_scale: 1.0
       pga_g: [0.12, 0.3]
-    ground_motions:
-      - elcentro_1940_ns                                # bundled name or a file
+    ground_motions:                                     # default: the set-up's record
+      - elcentro_1940_ns_caltech                        # bundled name or a file
       - folder: records/                                # every .AT2 and .csv in it
       - synthetic: {count: 10, envelope: saragoni_hart, omega_g: 15.6, zeta_g: 0.6}
 
@@ -271,8 +271,8 @@ def _spec(raw, path, text):
     if 'factors' not in raw:
         _fail('factors', 'missing (a mapping of factor names to levels)')
     values['factors'] = _factors(raw['factors'], sampling)
-    motions = raw.get('ground_motions', ['elcentro_1940_ns'])
-    if not isinstance(motions, list) or not motions:
+    motions = raw.get('ground_motions', [])
+    if not isinstance(motions, list) or ('ground_motions' in raw and not motions):
         _fail('ground_motions', f'expected a non-empty list, got {motions!r}')
     values['ground_motions'] = tuple(_motion(f'ground_motions[{i}]', m, values['seed'])
                                      for i, m in enumerate(motions))
