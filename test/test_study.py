@@ -14,7 +14,7 @@ from delay_lqr_ros.core.ground_motion import GroundMotionError
 from delay_lqr_ros.core.synthetic import kanai_tajimi_psd, saragoni_hart, synthetic_record
 from delay_lqr_ros.study.cases import expand, run_task, task, task_ground
 from delay_lqr_ros.study.methods import method_design
-from delay_lqr_ros.study.spec import parse_spec, SpecError
+from delay_lqr_ros.study.spec import load_spec, parse_spec, SpecError
 
 
 @pytest.fixture(scope='module')
@@ -55,6 +55,17 @@ def test_spec_errors_are_one_line_naming_the_field(text, field):
         expand(parse_spec(text, 'my.yaml'))
     message = str(error.value)
     assert '\n' not in message and message.startswith('my.yaml: ') and f' {field}: ' in message
+
+
+def test_a_spec_file_that_is_not_a_small_regular_file_is_refused(tmp_path):
+    with pytest.raises(SpecError, match=r'expected a regular file, got a directory'):
+        load_spec(tmp_path)
+    with pytest.raises(SpecError, match=r'cannot read the study spec'):
+        load_spec(tmp_path / 'missing.yaml')
+    big = tmp_path / 'big.yaml'
+    big.write_text('#' * (2**20 + 1))
+    with pytest.raises(SpecError, match=r'big.yaml: expected at most 1048576 bytes'):
+        load_spec(big)
 
 
 def test_grid_crosses_every_level_with_every_method():

@@ -35,6 +35,8 @@ import pathlib
 
 import yaml
 
+from ..core.config import MAX_CONFIG_BYTES
+from ..core.files import FileRefused, read_limited_text
 from ..core.synthetic import ENVELOPES, KANAI_TAJIMI_DEFAULTS
 from .methods import METHODS
 
@@ -283,7 +285,8 @@ def load_spec(path):
     """Read and check a study spec file (see :func:`parse_spec`)."""
     path = pathlib.Path(path)
     try:
-        text = path.read_text(encoding='utf-8')
-    except OSError as exc:
-        raise SpecError(f'{path}: cannot read the study spec ({exc.strerror})') from None
+        text = read_limited_text(path, MAX_CONFIG_BYTES)
+    except FileRefused as exc:
+        what = f'cannot read the study spec ({exc})' if exc.unreadable else str(exc)
+        raise SpecError(f'{path}: {what}') from None
     return parse_spec(text, path)
