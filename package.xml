@@ -31,6 +31,9 @@
   <!-- Only `delay-lqr study` needs Dask and pyarrow (pip users: the study extra). Debian and
        Ubuntu package pyarrow for few releases, so it is not an exec_depend that rosdep could
        fail on: a ROS user who runs studies adds it with `pip install pyarrow`. -->
+  <!-- launch/delay_lqr.launch.py -->
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
   <exec_depend>python3-dask</exec_depend>
   <exec_depend>python3-distributed</exec_depend>
 
