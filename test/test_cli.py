@@ -6,7 +6,7 @@ from conftest import require_rclpy
 import numpy as np
 import pytest
 
-from delay_lqr_ros import cli
+from delay_lqr_ros import cli, cli_paper, experiments
 from delay_lqr_ros.core.config import load_setup
 from delay_lqr_ros.core.lqr import design_gain
 from delay_lqr_ros.core.simulation import simulate
@@ -87,7 +87,7 @@ def test_ctrl_c_exits_130_without_a_traceback_or_files(capsys, tmp_path, monkeyp
     def interrupted(*args, **kwargs):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(cli.experiments, 'table1', interrupted)
+    monkeypatch.setattr(experiments, 'table1', interrupted)
     path = tmp_path / 'table.csv'
     code, out, err = run(capsys, 'table', '--engine', 'core', '--csv', str(path))
     assert code == 130 and out == ''
@@ -106,9 +106,9 @@ def test_map_text_lists_each_stable_interval(capsys, setup):
     assert stable[0] and not stable[5] and stable[20]
     line = out.splitlines()[1]
     assert line.endswith('0.0000 .. 0.0005, 0.0080 .. 0.0120')
-    assert cli._stable_intervals(np.arange(5.0), np.array([0, 1, 1, 0, 1], bool)) == (
+    assert cli_paper.stable_intervals(np.arange(5.0), np.array([0, 1, 1, 0, 1], bool)) == (
         '1.0000 .. 2.0000, 4.0000 .. 4.0000')
-    assert cli._stable_intervals(np.arange(2.0), np.zeros(2, bool)) == 'none'
+    assert cli_paper.stable_intervals(np.arange(2.0), np.zeros(2, bool)) == 'none'
 
 
 def test_simulate_mismatch_is_unstable(capsys):

@@ -1,0 +1,155 @@
+"""What the ``delay-lqr`` subcommands share: errors, argument types, options, output helpers."""
+
+import argparse
+import csv
+import math
+import os
+import sys
+
+from .core.lqr import METHODS
+
+MAX_GRID = 10_000
+"""Most delays of a ``sweep`` or of each axis of a ``map``."""
+PROGRESS_AFTER = 2.0
+"""Wall time [s] after which a command shows its progress bar (on a terminal only)."""
+
+
+class CliError(Exception):
+    """A command line that cannot be carried out; printed as one line."""
+
+
+class Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line, not a usage dump."""
+
+    def error(self, message):
+        """Exit with status 2 and one line on stderr."""
+        self.exit(2, f'{self.prog}: error: {message} (see --help)\n')
+
+
+def non_negative(what, unit):
+    """Return a parser of a finite number >= 0 of ``unit``, named ``what`` in its errors."""
+    def parse(text):
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f'expected {what}, got {text!r}') from None
+        if not (math.isfinite(value) and value >= 0):
+            raise argparse.ArgumentTypeError(f'expected a finite {unit} >= 0, got {text}')
+        return value
+
+    return parse
+
+
+seconds = non_negative('seconds', 'number of seconds')
+newtons = non_negative('a force in N', 'force in N')
+
+
+def positive(text):
+    """Parse a finite number > 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'expected a number, got {text!r}') from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f'expected a finite number > 0, got {text}')
+    return value
+
+
+def count(text):
+    """Parse a whole number from 1 to MAX_GRID."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'expected a whole number, got {text!r}') from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f'expected a whole number >= 1, got {value}')
+    if value > MAX_GRID:
+        raise argparse.ArgumentTypeError(f'expected at most {MAX_GRID}, got {value}')
+    return value
+
+
+def plot_path(text):
+    """Parse the name of a picture to write (.png or .svg)."""
+    from .plots import check_plot_path, PlotError
+    try:
+        return check_plot_path(text)
+    except PlotError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def common_options():
+    """Options every subcommand takes: set-up, building, record, weights."""
+    common = argparse.ArgumentParser(add_help=False)
+    group = common.add_argument_group('set-up (defaults: the paper)')
+    group.add_argument('--config', metavar='FILE',
+                       help='ROS 2 parameters file with building, Q, R, T (default: paper.yaml)')
+    group.add_argument('--record', metavar='NAME|PATH',
+                       help='bundled record name, or a .AT2 or .csv file (default: El Centro NS)')
+    group.add_argument('--pga', type=positive, metavar='G',
+                       help='peak ground acceleration over the episode, in g (default 0.12)')
+    group.add_argument('--duration', type=positive, metavar='S',
+                       help='episode length in s (default 8)')
+    group.add_argument('--q-diag', type=float, nargs='+', metavar='Q',
+                       help='diagonal of Q (2n numbers)')
+    group.add_argument('--r', type=float, nargs='+', metavar='R',
+                       help='R: r diagonal entries or the r*r full matrix')
+    group.add_argument('--method', choices=METHODS, default='predictor',
+                       help='gain synthesis: closed-form predictor (default) or augmented DARE')
+    group.add_argument('--json', action='store_true', help='print JSON (SI units)')
+    group.add_argument('--verbose', action='store_true',
+                       help="show the ROS 2 nodes' INFO logs (default: WARN and above)")
+    return common
+
+
+def progress_bar(args, total, what):
+    """Return a tqdm bar on stderr, shown on a terminal once PROGRESS_AFTER has passed."""
+    from tqdm import tqdm
+    return tqdm(total=total, desc=what, unit='step', file=sys.stderr, leave=False,
+                delay=PROGRESS_AFTER, disable=args.json or not sys.stderr.isatty())
+
+
+def ros_options(args):
+    """Return the harness options of the ROS engine for the command line."""
+    return {'log_level': 'info' if args.verbose else 'warn'}
+
+
+def peaks_json(peaks):
+    """Convert SI peaks to the CLI's JSON (cm, cm/s^2, N)."""
+    return {
+        'drift_cm': [100 * v for v in peaks['drift_m']],
+        'accel_cm_s2': [100 * v for v in peaks['accel_m_s2']],
+        'force_N': peaks['force_N'],
+        'stable': peaks['stable'],
+    }
+
+
+def write_csv(path, header, rows):
+    """Write a CSV file whole or not at all; an unwritable path is a CliError naming it."""
+    partial = f'{path}.partial'
+    try:
+        with open(partial, 'w', newline='') as stream:
+            writer = csv.writer(stream)
+            writer.writerow(header)
+            writer.writerows(['' if v is None else v for v in row] for row in rows)
+        os.replace(partial, path)
+    except OSError as exc:
+        raise CliError(f'--csv {path}: cannot write the file ({exc.strerror})') from exc
+    finally:
+        if os.path.exists(partial):
+            os.remove(partial)
+
+
+def written(args, text):
+    """Append the names of the files written to a text output."""
+    names = [str(getattr(args, option)) for option in ('csv', 'plot')
+             if getattr(args, option, None)]
+    return '\n'.join([text] + [f'wrote {name}' for name in names])
+
+
+def plot(draw, *arguments, **options):
+    """Draw a picture; a file that cannot be written is a CliError."""
+    from .plots import PlotError
+    try:
+        draw(*arguments, **options)
+    except PlotError as exc:
+        raise CliError(f'--plot {exc}') from exc
