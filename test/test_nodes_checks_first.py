@@ -21,7 +21,7 @@ from rclpy.node import Node  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 
-from delay_lqr_ros.core import ground_motion, setup_check  # noqa: E402
+from delay_lqr_ros.core import ground_motion, record_files, setup_check  # noqa: E402
 from delay_lqr_ros.core.config import load_setup  # noqa: E402
 from delay_lqr_ros.core.discretization import seconds_to_ns  # noqa: E402
 from delay_lqr_ros.core.lqr import design_gain  # noqa: E402
@@ -56,7 +56,7 @@ class AtSample(Node):
 def spied_readers(monkeypatch):
     """Record every path given to the record loaders (they still work)."""
     calls = []
-    for module, name in ((setup_check, 'load_record'), (ground_motion, 'read_limited_text')):
+    for module, name in ((setup_check, 'load_record'), (record_files, 'read_limited_text')):
         real = getattr(module, name)
 
         def spy(path, *args, real=real, **kwargs):

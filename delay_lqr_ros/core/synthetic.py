@@ -24,7 +24,7 @@ import math
 
 import numpy as np
 
-from .ground_motion import GroundMotion, GroundMotionError
+from .record import GroundMotion, GroundMotionError
 
 ENVELOPES = ('saragoni_hart', 'jennings', 'none')
 
