@@ -578,7 +578,8 @@ def test_csv_property_malformed_content(tmp_path_factory, data):
         event('refused')
         return
     event('parsed')
-    rows = [line for line in path.read_text(encoding='utf-8-sig').split('\n') if line.strip()]
+    # Decoded as the reader decodes (no newline translation: a stray '\r' stays in its line).
+    rows = [line for line in path.read_bytes().decode('utf-8-sig').split('\n') if line.strip()]
     factor = 1.0  # units='m/s2' unless the header names them
     if not any(numeric(f) for f in rows[0].split(',')):
         unit = re.search(r'\(([^)]*)\)', rows[0].split(',')[1])
@@ -615,7 +616,7 @@ def test_at2_property_malformed_content(tmp_path_factory, data):
         event('refused')
         return
     event('parsed')
-    lines = path.read_text(encoding='utf-8-sig').split('\n')
+    lines = path.read_bytes().decode('utf-8-sig').split('\n')  # as the reader decodes
     factor = oracle_factor(re.search(r'UNITS\s+OF(.*)$', lines[2], re.IGNORECASE).group(1))
     declared = int(re.search('[0-9]+', lines[3]).group(0))
     dt_new = re.search(r'DT\s*=\s*([^\s,]+)', lines[3], re.IGNORECASE)
