@@ -24,10 +24,11 @@ import os
 import struct
 
 import numpy as np
-from rosidl_parser import definition
 from rclpy.serialization import deserialize_message, serialize_message
 
 from . import messages
+from .cdr import deserializing, find, significant_spans, subtract
+from .wire_rclpy import RclpyFormat
 from ..core.discretization import NS_PER_S
 
 _STAMP = struct.Struct('<iI')
@@ -90,25 +91,25 @@ class WireFormat:
             values = [_marker(len(markers) + i) for i in range(count or 1)]
             markers += values
             _set(marked, path, values if count is not None else values[0])
-        significant, end = _significant(marked)
+        significant, end = significant_spans(marked)
         # serialize_message's buffer can run past the message (4 bytes more for a JointState,
         # uninitialised): what a publisher of the message object sends ends at `end`.
         data = serialize_message(marked)[:end]
         self.size = end
         self.width = len(markers)
         """Number of values."""
-        self._stamp_at = _find(data, _STAMP.pack(_MARK_SEC, _MARK_NANOSEC), 'header.stamp')
+        self._stamp_at = find(data, _STAMP.pack(_MARK_SEC, _MARK_NANOSEC), 'header.stamp')
         ranges, index = [], 0
         for path in fields:
             count = len(_get(marked, path)) if hasattr(_get(marked, path), '__len__') else 1
             pattern = struct.pack(f'<{count}d', *markers[index:index + count])
-            ranges.append((_find(data, pattern, path), count, slice(index, index + count)))
+            ranges.append((find(data, pattern, path), count, slice(index, index + count)))
             index += count
         if [at for at, _, _ in ranges] != sorted(at for at, _, _ in ranges):
             raise ValueError(f'fields {fields}: not in the order they are serialized')
         marked_spans = [(self._stamp_at, self._stamp_at + _STAMP.size)] + [
             (at, at + 8 * count) for at, count, _ in ranges]
-        static = _subtract(significant, marked_spans)
+        static = subtract(significant, marked_spans)
         # One struct for the whole layout: unpacking it gives the static spans, the stamp and
         # the values, packing it (the padding as zeros) encodes a message.
         spans = sorted(
@@ -239,7 +240,7 @@ def fields(data):
             that takes one per sample would pay more for the array than for
             the rest of the reading.
         """
-        fields, slow = self._fields, _deserializing(read, self.msg_type)
+        fields, slow = self._fields, deserializing(read, self.msg_type)
 
         def read_serialized(data):
             sample = fields(data)
@@ -283,156 +284,6 @@ def fields(data):
         stamps[rows] = records['sec'][fits] * np.int64(NS_PER_S) + records['nanosec'][fits]
         values[rows] = found[fits]
         return stamps, values, decoded
-
-
-def _find(data, pattern, what):
-    """Return where ``pattern`` is in ``data``; it must be there exactly once."""
-    at = data.find(pattern)
-    if at < 0 or data.find(pattern, at + 1) >= 0:
-        raise ValueError(f'{what}: not found once in the serialized template')
-    return at
-
-
-_SIZES = {'boolean': 1, 'octet': 1, 'char': 1, 'int8': 1, 'uint8': 1, 'int16': 2,
-          'uint16': 2, 'int32': 4, 'uint32': 4, 'float': 4, 'int64': 8, 'uint64': 8,
-          'double': 8}
-ENCAPSULATION = 4
-"""Bytes of the CDR encapsulation header; alignment counts from its end."""
-
-
-def _significant(msg):
-    """Return the spans of ``msg``'s serialization that are not alignment padding, and its end.
-
-    Returns
-    -------
-    spans : list of (int, int)
-        (begin, end) byte offsets, merged where they touch.
-    end : int
-        Where the serialized message ends.
-
-    The serializer leaves padding bytes as it finds them, so they differ
-    between two serializations of one message.  CDR aligns each primitive to
-    its size; strings and sequences start with a uint32 length.
-    """
-    spans = [(0, ENCAPSULATION)]
-
-    def put(position, size, count=1):
-        begin = position + (-(position - ENCAPSULATION)) % size
-        spans.append((begin, begin + size * count))
-        return begin + size * count
-
-    def item(kind, value, position):
-        if isinstance(kind, definition.BasicType):
-            return put(position, _SIZES[kind.typename])
-        if isinstance(kind, definition.AbstractString):
-            return put(put(position, 4), 1, len(value.encode()) + 1)
-        if isinstance(kind, definition.NamespacedType):
-            return fields(value, position)
-        if isinstance(kind, definition.AbstractNestedType):
-            if not isinstance(kind, definition.Array):
-                position = put(position, 4)
-            for element in value:
-                position = item(kind.value_type, element, position)
-            return position
-        raise ValueError(f'{type(kind).__name__}: not a supported field type')
-
-    def fields(msg, position):
-        for name, kind in zip(msg.get_fields_and_field_types(), type(msg).SLOT_TYPES):
-            position = item(kind, getattr(msg, name), position)
-        return position
-
-    end = fields(msg, ENCAPSULATION)
-    merged = []
-    for begin, end in spans:
-        if merged and merged[-1][1] == begin:
-            merged[-1] = (merged[-1][0], end)
-        else:
-            merged.append((begin, end))
-    return merged, end
-
-
-def _subtract(spans, holes):
-    """Return ``spans`` without the byte ranges of ``holes`` (both sorted (begin, end))."""
-    result = []
-    for begin, end in spans:
-        for hole_begin, hole_end in holes:
-            if hole_begin < end and hole_end > begin:
-                if hole_begin > begin:
-                    result.append((begin, hole_begin))
-                begin = max(begin, hole_end)
-        if begin < end:
-            result.append((begin, end))
-    return result
-
-
-class RclpyFormat:
-    """The interface of :class:`WireFormat` through rclpy's own serializer, message objects.
-
-    Encoding builds the message with :mod:`.messages` and serializes it with
-    ``serialize_message``; every reading deserializes with ``deserialize_message``
-    and goes through the reader of :mod:`.messages` (``decode`` and
-    ``decode_many`` find no message in a layout of their own).  The plain rclpy
-    way, selected with :data:`WIRE` ``'rclpy'``: what the hand-written layouts
-    are measured against, and a fallback should one of them ever be wrong.
-
-    Parameters
-    ----------
-    build : callable
-        ``build(stamp_ns, values) -> message`` (a ``messages.*_message`` function).
-    msg_type : type
-        The message class.
-    width : int
-        Number of values.
-    """
-
-    def __init__(self, build, msg_type, width):
-        self.msg_type, self.width, self._build = msg_type, width, build
-
-    def encode(self, stamp_ns, values):
-        """Return the serialized message stamped ``stamp_ns`` [ns] with ``values``."""
-        return serialize_message(self._build(stamp_ns, np.asarray(values, dtype=float)))
-
-    def stamp(self, data):
-        """Return the stamp [ns] of a serialized message."""
-        return messages.stamp_ns(deserialize_message(data, self.msg_type).header.stamp)
-
-    def restamp(self, data, stamp_ns):
-        """Return a serialized message with its stamp set to ``stamp_ns`` [ns]."""
-        msg = deserialize_message(data, self.msg_type)
-        messages.set_stamp(msg, stamp_ns)
-        return serialize_message(msg)
-
-    def checked_stamp(self, data):
-        """Return None: a message is checked only by the reader of :meth:`reader`."""
-        return None
-
-    def decode(self, data):
-        """Return None: a message is read only by the reader of :meth:`reader`."""
-        return None
-
-    def reader(self, read):
-        """Return a reader of serialized messages: ``read`` of the deserialized message.
-
-        As :meth:`WireFormat.reader`: ``read`` a ``messages.read_*`` function, the reader
-        ``reader(data) -> (stamp [ns], values)``.
-        """
-        return _deserializing(read, self.msg_type)
-
-    def decode_many(self, messages):
-        """Return zero stamps and values, none decoded: each goes to the reader.
-
-        Shapes as :meth:`WireFormat.decode_many`.
-        """
-        m = len(messages)
-        return np.zeros(m, dtype=np.int64), np.zeros((m, self.width)), np.zeros(m, dtype=bool)
-
-
-def _deserializing(read, msg_type):
-    """Return ``reader(data)``: ``read`` of the deserialized message, the values a tuple."""
-    def read_serialized(data):
-        stamp, values = read(deserialize_message(data, msg_type))
-        return stamp, tuple(np.atleast_1d(values).tolist())
-    return read_serialized
 
 
 WIRE = os.environ.get('DELAY_LQR_WIRE', 'fast')
