@@ -25,7 +25,7 @@ import time
 
 import numpy as np
 
-from delay_lqr_ros import experiments
+from delay_lqr_ros import figures
 from delay_lqr_ros.core.batch import design_gains
 from delay_lqr_ros.core.blas import blas_single_threaded
 from delay_lqr_ros.core.config import load_setup
@@ -88,11 +88,11 @@ def main():
     print(f'{"sweep":26s} {"cases":>5s} {"samples":>7s} {"batched [s]":>11s} '
           f'{"loop [s]":>9s} {"speed-up":>8s} {"batched cases/s":>15s} '
           f'{"loop cases/s":>12s} {"max rel diff":>12s}')
-    for name, grid, matched in (('Figure 3 (fixed design)', experiments.FIXED_SWEEP, False),
-                                ('Figure 4 (matched design)', experiments.MATCHED_SWEEP, True)):
-        delays = experiments.sweep_delays(*grid)
+    for name, grid, matched in (('Figure 3 (fixed design)', figures.FIXED_SWEEP, False),
+                                ('Figure 4 (matched design)', figures.MATCHED_SWEEP, True)):
+        delays = figures.sweep_delays(*grid)
         t_batch, batched = best_time(
-            lambda: experiments.delay_sweep(setup, delays, matched), args.repeat)
+            lambda: figures.delay_sweep(setup, delays, matched), args.repeat)
         picked = range(0, len(delays), args.loop_every)
         start = time.perf_counter()
         with blas_single_threaded():

@@ -6,7 +6,7 @@ machine-readable output in SI units, except peaks, which keep the units of the
 paper's Table 1 named in their keys (``drift_cm``, ``accel_cm_s2``,
 ``force_N``); the text output prints cm and cm/s^2 like Table 1.  ``table``,
 ``sweep``, ``history`` and ``map`` reproduce Table 1 and Figures 3-5 of the
-paper (see :mod:`delay_lqr_ros.experiments`).
+paper (see :mod:`delay_lqr_ros.experiments` and :mod:`delay_lqr_ros.figures`).
 """
 
 import contextlib

@@ -1,6 +1,6 @@
 """The ``delay-lqr`` subcommands of the paper: ``table``, ``sweep``, ``history`` and ``map``.
 
-Table 1 and Figures 3-5 of the paper (see :mod:`delay_lqr_ros.experiments`), as text, JSON,
+Table 1 and Figures 3-5 of the paper (:mod:`.experiments`, :mod:`.figures`), as text, JSON,
 CSV and plots.
 """
 
@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 
-from . import experiments
+from . import experiments, figures
 from .cli_common import (
     CliError, count, MAX_GRID, peaks_json, plot, plot_path, progress_bar, ros_options, seconds,
     write_csv, written)
@@ -61,10 +61,10 @@ def add_commands(sub, common):
                                help='stability map: spectral radius over design x actual '
                                     'delay, with the delay margins')
     stability.add_argument('--design-delays', type=float, nargs=3,
-                           default=experiments.MAP_DESIGN_DELAYS, metavar=('FROM', 'TO', 'N'),
+                           default=figures.MAP_DESIGN_DELAYS, metavar=('FROM', 'TO', 'N'),
                            help='design delays, s (default 0 0.04 41)')
     stability.add_argument('--actual-delays', type=float, nargs=3,
-                           default=experiments.MAP_ACTUAL_DELAYS, metavar=('FROM', 'TO', 'N'),
+                           default=figures.MAP_ACTUAL_DELAYS, metavar=('FROM', 'TO', 'N'),
                            help='actual delays, s (default 0 0.05 101)')
     stability.add_argument('--plot', type=plot_path, metavar='FILE.png|svg')
     stability.add_argument('--csv', metavar='FILE')
@@ -75,7 +75,7 @@ def _grid(setup, values, what):
     """Return the delays FROM, TO, N of a ``map`` axis, within the CLI's limits."""
     if values[2] > MAX_GRID:
         raise CliError(f'{what}: expected at most {MAX_GRID} delays, got {values[2]:g}')
-    delays = experiments.sweep_delays(*values, what=what)
+    delays = figures.sweep_delays(*values, what=what)
     check_delays(delays, setup.sample_period, what)
     return delays
 
@@ -154,14 +154,14 @@ def _table(args, setup):
 
 def _sweep(args, setup):
     matched = args.design == 'matched'
-    start, stop, count = experiments.MATCHED_SWEEP if matched else experiments.FIXED_SWEEP
-    delays = experiments.sweep_delays(
+    start, stop, count = figures.MATCHED_SWEEP if matched else figures.FIXED_SWEEP
+    delays = figures.sweep_delays(
         start if args.start is None else args.start, stop if args.stop is None else args.stop,
         count if args.count is None else args.count, args.fractional, setup.sample_period,
         what='--from/--to/--count/--fractional')
     check_delays(delays, setup.sample_period, '--to')
     with progress_bar(args, setup.n_samples + len(delays), 'sweep') as bar:
-        runs = experiments.delay_sweep(setup, delays, matched, args.method, bar.update)
+        runs = figures.delay_sweep(setup, delays, matched, args.method, bar.update)
     rows = [{'delay_s': float(x), 'peaks': peaks_json(p)} for x, p in zip(delays, runs)]
     if args.csv:
         write_csv(args.csv, *_sweep_csv_rows(rows))
@@ -170,10 +170,10 @@ def _sweep(args, setup):
         if matched:
             fractional = (f', m\u0304 = {args.fractional:g} s (λ = lT - {args.fractional:g} s)'
                           if args.fractional else ', m\u0304 = 0 (λ = lT)')
-            extra = {'references': experiments.reference_peaks(setup, args.method),
+            extra = {'references': figures.reference_peaks(setup, args.method),
                      'title': 'compensated, design delay = actual delay' + fractional}
         else:
-            extra = {'margin': experiments.design_margin(setup, args.method),
+            extra = {'margin': figures.design_margin(setup, args.method),
                      'title': f'controller designed for {setup.design_delay:g} s delay'}
         plot(plot_sweep, delays, runs, args.plot, matched, **extra)
     return rows if args.json else written(args, _sweep_text(rows))
@@ -207,9 +207,9 @@ def _sweep_text(rows):
 
 
 def _history(args, setup):
-    with progress_bar(args, experiments.HISTORY_STEPS, 'Figure 5') as bar:
-        runs = experiments.time_histories(setup, args.delay, args.dlqr == 'tuned', args.method,
-                                          bar.update)
+    with progress_bar(args, figures.HISTORY_STEPS, 'Figure 5') as bar:
+        runs = figures.time_histories(setup, args.delay, args.dlqr == 'tuned', args.method,
+                                      bar.update)
     story = min(3, setup.building.n)
     if args.csv:
         header, columns = ['time_s'], [runs[0][2].time]
@@ -239,8 +239,8 @@ def _map(args, setup):
     designs = _grid(setup, args.design_delays, '--design-delays')
     actuals = _grid(setup, args.actual_delays, '--actual-delays')
     with progress_bar(args, 2 * len(designs), 'map') as bar:
-        radius, margin = experiments.stability_map(setup, designs, actuals, args.method,
-                                                   bar.update)
+        radius, margin = figures.stability_map(setup, designs, actuals, args.method,
+                                               bar.update)
     if args.csv:
         write_csv(args.csv, ['design_delay_s', 'actual_delay_s', 'spectral_radius', 'margin_s'],
                   [[d, x, radius[i, j], margin[i]] for i, d in enumerate(designs)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from conftest import reference_peaks
-from delay_lqr_ros import experiments
+from delay_lqr_ros import experiments, figures
 from delay_lqr_ros.core.lqr import design_gain
 from delay_lqr_ros.core.simulation import simulate
 from delay_lqr_ros.core.stability import delay_margin, spectral_radius
@@ -107,9 +107,9 @@ def test_fractional_and_whole_period_designs_perform_alike(table):
 
 
 def test_compensated_designs_stable_for_all_201_delays_up_to_04_s(setup, ground):
-    delays = experiments.sweep_delays(*experiments.MATCHED_SWEEP)
+    delays = figures.sweep_delays(*figures.MATCHED_SWEEP)
     assert len(delays) == 201 and delays[-1] == pytest.approx(0.4)
-    runs = experiments.delay_sweep(setup, delays, matched=True)
+    runs = figures.delay_sweep(setup, delays, matched=True)
     assert all(run['stable'] for run in runs)
     uncontrolled = reference_peaks(setup, None, 0.0)
     # Every compensated run reduces the first-story drift of the uncontrolled building.
@@ -121,19 +121,19 @@ def test_compensated_designs_stable_for_all_201_delays_up_to_04_s(setup, ground)
 
 
 def test_no_delay_design_unstable_from_0006_s_on(setup):
-    delays = experiments.sweep_delays(*experiments.FIXED_SWEEP)
-    runs = experiments.delay_sweep(setup.with_changes(design_delay=0.0), delays, matched=False)
+    delays = figures.sweep_delays(*figures.FIXED_SWEEP)
+    runs = figures.delay_sweep(setup.with_changes(design_delay=0.0), delays, matched=False)
     stable = np.array([run['stable'] for run in runs])
     assert not stable[delays >= 0.006 - 1e-12].any()
     assert stable[0]
-    margin = experiments.design_margin(setup)
+    margin = figures.design_margin(setup)
     assert margin == delay_margin(setup.building, T, design_gain(setup.building, T, setup.Q,
                                                                  setup.R, 0.0))
     np.testing.assert_array_equal(stable, delays < margin)
 
 
 def test_fractional_sweep_delays():
-    delays = experiments.sweep_delays(0.0, 0.4, 201, fractional=0.001, sample_period=T)
+    delays = figures.sweep_delays(0.0, 0.4, 201, fractional=0.001, sample_period=T)
     # lambda = l T - 0.001 s for l = 1..200; the negative first one is left out.
     np.testing.assert_allclose(delays, np.arange(1, 201) * T - 0.001, atol=1e-15)
     assert 0.199 == pytest.approx(delays[99])
@@ -148,12 +148,12 @@ def test_fractional_sweep_delays():
 ])
 def test_bad_sweeps_are_refused(arguments, message):
     with pytest.raises(experiments.ExperimentError, match=message):
-        experiments.sweep_delays(*arguments, sample_period=T)
+        figures.sweep_delays(*arguments, sample_period=T)
 
 
 def test_fractional_part_must_be_below_one_period():
     with pytest.raises(experiments.ExperimentError, match='0 <= mbar < T = 0.002 s'):
-        experiments.sweep_delays(0.0, 0.4, 3, fractional=0.002, sample_period=T)
+        figures.sweep_delays(0.0, 0.4, 3, fractional=0.002, sample_period=T)
 
 
 @pytest.mark.parametrize('target, message', [
@@ -166,7 +166,7 @@ def test_tune_r_reports_an_unreachable_force(setup, target, message):
 
 
 def test_time_histories_compare_equal_force_runs(setup, ground):
-    runs = experiments.time_histories(setup.with_changes(duration=4.0), delay=0.2)
+    runs = figures.time_histories(setup.with_changes(duration=4.0), delay=0.2)
     assert [name for name, _, _ in runs] == ['no_control', 'dlqr', 'compensated']
     forces = [run.peaks()['force_N'] for _, _, run in runs]
     assert forces[0] == 0 and forces[1] == pytest.approx(forces[2], rel=1e-6)
@@ -175,7 +175,7 @@ def test_time_histories_compare_equal_force_runs(setup, ground):
     design = design_gain(setup.building, T, setup.Q, setup.R, 0.2)
     np.testing.assert_array_equal(compensated.drift,
                                   simulate(setup.building, T, short, design, 0.2).drift)
-    plain = experiments.time_histories(setup.with_changes(duration=4.0), 0.2, tuned=False)
+    plain = figures.time_histories(setup.with_changes(duration=4.0), 0.2, tuned=False)
     np.testing.assert_array_equal(
         plain[1][2].command, simulate(setup.building, T, short, design_gain(
             setup.building, T, setup.Q, setup.R, 0.0), 0.0).command)
@@ -183,7 +183,7 @@ def test_time_histories_compare_equal_force_runs(setup, ground):
 
 def test_stability_map_is_spectral_radius_and_margin(setup):
     designs, actuals = np.array([0.0, 0.004]), np.array([0.0, 0.003, 0.0045, 0.006])
-    radius, margin = experiments.stability_map(setup, designs, actuals)
+    radius, margin = figures.stability_map(setup, designs, actuals)
     assert radius.shape == (2, 4) and margin.shape == (2,)
     for i, d in enumerate(designs):
         design = design_gain(setup.building, T, setup.Q, setup.R, d)
