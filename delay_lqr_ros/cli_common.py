@@ -55,17 +55,23 @@ def positive(text):
     return value
 
 
-def count(text):
-    """Parse a whole number from 1 to MAX_GRID."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'expected a whole number, got {text!r}') from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f'expected a whole number >= 1, got {value}')
-    if value > MAX_GRID:
-        raise argparse.ArgumentTypeError(f'expected at most {MAX_GRID}, got {value}')
-    return value
+def whole_number(low, high=None):
+    """Return a parser of a whole number from ``low`` to ``high`` (None: no upper bound)."""
+    def parse(text):
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f'expected a whole number, got {text!r}') from None
+        if value < low:
+            raise argparse.ArgumentTypeError(f'expected a whole number >= {low}, got {value}')
+        if high is not None and value > high:
+            raise argparse.ArgumentTypeError(f'expected at most {high}, got {value}')
+        return value
+
+    return parse
+
+
+count = whole_number(1, MAX_GRID)
 
 
 def plot_path(text):

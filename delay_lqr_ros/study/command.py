@@ -3,6 +3,7 @@
 import pathlib
 
 from .spec import load_spec
+from ..cli_common import whole_number
 
 EXTRA_HINT = "the study needs dask, distributed and pyarrow: pip install 'delay_lqr_ros[study]'"
 
@@ -18,7 +19,7 @@ def add_commands(sub):
     study.add_argument('--scheduler', metavar='ADDRESS',
                        help='running Dask scheduler, e.g. tcp://HOST:8786 (default: '
                             'DASK_SCHEDULER_ADDRESS, else a LocalCluster on 127.0.0.1)')
-    study.add_argument('--workers', type=_workers, metavar='N',
+    study.add_argument('--workers', type=whole_number(0), metavar='N',
                        help='LocalCluster worker processes (default: one per core); 0 runs '
                             'in this process without Dask')
     study.add_argument('--out', metavar='DIR',
@@ -37,17 +38,6 @@ def add_commands(sub):
 
 # What main() reads for the set-up of the other subcommands; a study's set-up is in its spec.
 _NO_SETUP = {'config': None, 'q_diag': None, 'r': None, 'json': False}
-
-
-def _workers(text):
-    import argparse
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'expected a whole number, got {text!r}') from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f'expected a whole number >= 0, got {value}')
-    return value
 
 
 def _imports():
