@@ -1,9 +1,9 @@
-"""The recorder's real-time log, without ROS: commands paired with releases, gaps, stamps."""
+"""The recorder's logs, without ROS: commands paired with releases, gaps, stamps."""
 
 import numpy as np
 import pytest
 
-from delay_lqr_ros.nodes.recorder.log import pair_releases, RealtimeLog, runs
+from delay_lqr_ros.nodes.recorder.log import EpisodeLog, pair_releases, RealtimeLog, runs
 
 T = 2_000_000
 START = 1_700_000_000_000_000_000
@@ -73,3 +73,17 @@ def test_a_real_time_sample_off_its_instant_is_a_gap():
     # A missing command is no gap of the recording: the plant had none to apply (zero).
     assert result.realtime['command_gaps'] == [[3, 3]]
     assert result.realtime['command_gap_samples'] == 1
+
+
+def test_a_channel_that_never_arrived_is_a_gap_of_its_own_width():
+    # Interrupted after the first sample: a three-story plant's state and applied force came,
+    # its floor accelerations and the controller's command did not.
+    log = EpisodeLog(3, 1, T)
+    log.add('state', 0, np.zeros(6))
+    log.add('ground', 0, 0.5)
+    log.add('applied', 0, force(-0.1))
+    result = log.result(1, reason='interrupted')
+    assert result.accel.shape == (1, 3) and np.isnan(result.accel).all()
+    assert result.command.shape == (1, 1) and np.isnan(result.command).all()
+    assert result.gaps == {'floor_acceleration': [[0, 0]], 'actuator_command': [[0, 0]]}
+    assert not result.complete

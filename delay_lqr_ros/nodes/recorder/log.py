@@ -154,6 +154,7 @@ class _ChannelLog:
         self._n = n
         self._r = r
         self._period_ns = period_ns
+        self._widths = {'state': 2 * n, 'accel': n, 'ground': 1, 'command': r, 'applied': r}
         self._stamps = {channel: [] for channel in CHANNELS}
         self._values = {channel: [] for channel in CHANNELS}
         self._counts = dict.fromkeys(CHANNELS, 0)
@@ -184,7 +185,7 @@ class _ChannelLog:
             stamps[:] = [np.concatenate(stamps)]
             values[:] = [np.concatenate(values)]
         if not stamps:
-            return np.zeros(0, dtype=np.int64), np.zeros((0, 1))
+            return np.zeros(0, dtype=np.int64), np.zeros((0, self._widths[channel]))
         return stamps[0], values[0]
 
     def _episode(self, count, channels, reason, saturated_samples):
@@ -198,7 +199,8 @@ class _ChannelLog:
         sampled, gaps = {}, {}
         for channel in SAMPLED:
             stamps, values = channels[channel]
-            sampled[channel], missing = self._at_samples(stamps, values, count)
+            sampled[channel], missing = self._at_samples(stamps, values, count,
+                                                         self._widths[channel])
             if missing.size:
                 gaps[TOPICS[channel]] = runs(missing.tolist())
         state = sampled['state'].reshape(count, 2 * self._n)
@@ -213,9 +215,8 @@ class _ChannelLog:
             saturated_samples=saturated_samples, gaps=gaps, complete=not gaps,
             incomplete=describe_gaps(gaps) if gaps else None)
 
-    def _at_samples(self, stamps, values, count):
+    def _at_samples(self, stamps, values, count, width):
         """Return the values at kT, k < count, (count, width) with NaN rows, and the missing k."""
-        width = values.shape[1] if values.ndim == 2 and len(values) else 1
         k, off = np.divmod(stamps, self._period_ns)
         at_sample = np.flatnonzero((off == 0) & (k >= 0) & (k < count))
         ks, first = np.unique(k[at_sample], return_index=True)
