@@ -104,3 +104,13 @@ def test_bad_setup_files(tmp_path, text, message):
 def test_missing_setup_file(tmp_path):
     with pytest.raises(ConfigError, match='nope.yaml: cannot read the parameters file'):
         load_setup(tmp_path / 'nope.yaml')
+
+
+def test_a_lower_limit_clips_the_command_and_the_history_keeps_what_was_issued():
+    gain = np.array([[1.0, 0.0, 0.5]])  # L1 = [1, 0], L2 (U(k-1)) = 0.5
+    law = DelayCompensatedLaw(Design(0.002, 1, 0.0, gain), 2, 1, max_force=10.0)
+    assert law.command(np.array([-8.0, 0.0]), limit=3.0)[0] == 3.0  # 8 N asked
+    # The next command sees the 3 N issued, not the 8 N asked: -(-1) - 0.5 * 3.
+    assert law.command(np.array([-1.0, 0.0]), limit=3.0)[0] == -0.5
+    assert law.command(np.array([-20.0, 0.0]), limit=30.0)[0] == 10.0  # max_force still caps
+    assert (law.limited, law.clipped) == (1, 1)

@@ -185,8 +185,10 @@ def test_a_state_of_1e300_and_a_command_of_1e300_n_never_reach_the_structure(set
 
 def test_the_controller_never_commands_beyond_max_force(ros_context):
     executor = make_executor(context=ros_context)
+    # (rejoin_time 0: the first state is not at rest, and no ramp is wanted here)
     controller = ControllerNode(context=ros_context, namespace='/bad_input_limit',
-                                parameter_overrides=[Parameter('max_force', value=100.0)])
+                                parameter_overrides=[Parameter('max_force', value=100.0),
+                                                     Parameter('rejoin_time', value=0.0)])
     peer = Node('peer', context=ros_context, namespace='/bad_input_limit')
     answers = []
     peer.create_subscription(JointState, topics.ACTUATOR_COMMAND,
@@ -229,11 +231,16 @@ def test_every_node_reports_its_health_on_diagnostics(setup):
     assert {'episode', 'sample', 'queue_depth', 'peak_applied_force_N'} <= set(plant)
 
 
-def test_a_controller_joining_a_running_episode_starts_bumpless(ros_context):
-    """First state not at rest: zero force for l = design_delay / T samples, then the law."""
+@pytest.mark.parametrize('rejoin_time', [0.0, 4.0])
+def test_a_controller_joining_a_running_episode_starts_bumpless(ros_context, rejoin_time):
+    """First state not at rest: zero force for l = design_delay / T samples, then the law.
+
+    Its j-th command is capped at max_force x j / (rejoin_time / T).
+    """
     executor = make_executor(context=ros_context)
     controller = ControllerNode(context=ros_context, namespace='/bad_input_bumpless',
-                                parameter_overrides=[Parameter('design_delay', value=0.02)])
+                                parameter_overrides=[Parameter('design_delay', value=0.02),
+                                                     Parameter('rejoin_time', value=rejoin_time)])
     peer = Node('peer', context=ros_context, namespace='/bad_input_bumpless')
     answers = []
     peer.create_subscription(JointState, topics.ACTUATOR_COMMAND,
@@ -252,9 +259,20 @@ def test_a_controller_joining_a_running_episode_starts_bumpless(ros_context):
             if len(answers) == 15:
                 break
         assert answers[:10] == [0.0] * 10 and all(answers[10:]) and len(answers) == 15
-        # From then on, the law with a history of those zeros: the gain on [Z; U history].
+        # From then on, the law with a history of what was issued: the gain on [Z; U history].
         gain = controller.design.gain
-        assert answers[10] == pytest.approx(-(gain[0, :6] @ z), rel=1e-12)
+        issued = [0.0] * 10
+        for j in range(1, 6):
+            u = -(gain[0, :6] @ z) - gain[0, 6:] @ np.array(issued[-10:])
+            if rejoin_time:
+                cap = DEFAULT_MAX_FORCE * j / (rejoin_time / 0.002)
+                u = min(max(u, -cap), cap)
+            issued.append(u)
+        np.testing.assert_allclose(answers[10:], issued[10:], rtol=1e-12)
+        if rejoin_time:
+            assert controller.rejoin_limited == 5 and controller.force_cap < DEFAULT_MAX_FORCE
+        else:
+            assert controller.rejoin_limited == 0 and controller.force_cap == DEFAULT_MAX_FORCE
     finally:
         executor.shutdown()
         controller.destroy_node()

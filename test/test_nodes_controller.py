@@ -58,6 +58,8 @@ def test_command_is_the_gain_times_the_state_stamped_with_it(loop):
     controller, exchange = loop
     setup = load_setup()
     z = np.array([1e-3, -2e-3, 5e-4, 0.01, 0.02, -0.03])
+    # The start of an episode (a state at rest) at 123.454 ms: the law at full capacity.
+    [(_, u)] = exchange(123_454_000, np.zeros(6))
     [(stamp, u)] = exchange(123_456_000, z)
     gain = design_gain(setup.building, setup.sample_period, setup.Q, setup.R, 0.0).gain
     assert stamp == 123_456_000
@@ -81,3 +83,26 @@ def test_disabled_controller_commands_zero(loop):
     assert result.successful
     [(_, u)] = exchange(0, [1e-3] * 6)
     assert not np.any(u) and controller.design is None
+
+
+def test_the_envelope_can_be_changed_during_an_episode(loop):
+    controller, exchange = loop
+    assert len(exchange(0, np.zeros(6))) == 1
+    [result] = controller.set_parameters([Parameter('max_drift', value=1e-3)])
+    assert result.successful
+    assert exchange(2_000_000, [2e-3, 0.0, 0.0, 0.0, 0.0, 0.0]) == []
+    assert controller.dropped == {'state': {'implausible': 1}}
+    # The next state in the window (the dropped one did not move it) gets its command.
+    assert len(exchange(2_000_000, [5e-4, 0.0, 0.0, 0.0, 0.0, 0.0])) == 1
+
+
+def test_enabled_during_an_episode_rejoins_with_its_force_cap_rising(loop):
+    controller, exchange = loop
+    controller.set_parameters([Parameter('enabled', value=False)])
+    z = [2e-3, 1e-3, 0.0, 0.0, 0.0, 0.0]  # a command of some 1e4 N at full capacity
+    [(_, off)] = exchange(0, z)
+    controller.set_parameters([Parameter('enabled', value=True)])
+    caps = [50e3 * j / (4.0 / 0.002) for j in (1, 2, 3)]  # default max_force, rejoin_time
+    commands = [exchange(2_000_000 * k, z)[0][1][0] for k in (1, 2, 3)]
+    assert off == [0.0] and np.abs(commands).tolist() == pytest.approx(caps, rel=1e-12)
+    assert controller.rejoin_limited == 3

@@ -9,8 +9,6 @@
 """
 
 import json
-import os
-import pathlib
 import signal
 import subprocess
 import sys
@@ -23,14 +21,11 @@ from conftest import require_rclpy
 
 require_rclpy()
 
+from node_processes import node_env, NODES, rss_kb, start_nodes, stop, wait_for  # noqa: E402
 from delay_lqr_ros.core.config import default_config_path  # noqa: E402
 from delay_lqr_ros.nodes.recorder.bag import MCAP_MAGIC, METADATA_FILE  # noqa: E402
 from delay_lqr_ros.nodes.recorder.files import BAG_DIR, SUMMARY_FILE  # noqa: E402
 
-ROOT = pathlib.Path(__file__).resolve().parents[1]
-NODES = ('recorder', 'delay', 'plant', 'controller')
-WAIT = 90.0
-"""Longest wait [s] for anything here: only there to stop a hang."""
 FLOOD_SECONDS = 10.0
 RSS_GROWTH_BOUND_KB = 150_000
 """Most resident memory a node may gain while flooded [kB] (DDS histories are 1000 deep)."""
@@ -64,52 +59,6 @@ print('sent', 2 * sent - refused, 'refused by the writer', refused, flush=True)
 node.destroy_node()
 rclpy.shutdown()
 """
-
-
-def node_env(subprocess_env):
-    env = dict(subprocess_env)
-    env['PYTHONPATH'] = os.pathsep.join(filter(None, [str(ROOT), env.get('PYTHONPATH')]))
-    return env
-
-
-def start_nodes(env, params_file, out, overrides):
-    args = ['--ros-args', '--params-file', str(params_file), '-p', 'wait_for_recorder:=true',
-            '-p', f'recorder:output_dir:={out}'] + [
-        item for override in overrides for item in ('-p', override)]
-    return {name: subprocess.Popen([sys.executable, '-m', f'delay_lqr_ros.nodes.{name}'] + args,
-                                   env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                   text=True)
-            for name in NODES}
-
-
-def stop(processes):
-    """SIGINT every process still running; return their outputs (killing any that hangs)."""
-    for process in processes.values():
-        if process.poll() is None:
-            process.send_signal(signal.SIGINT)
-    logs = {}
-    for name, process in processes.items():
-        try:
-            logs[name] = process.communicate(timeout=30)[0]
-        except subprocess.TimeoutExpired:
-            process.kill()
-            logs[name] = process.communicate()[0] + '\n(killed)'
-    return logs
-
-
-def wait_for(condition, processes):
-    deadline = time.monotonic() + WAIT
-    while not condition() and time.monotonic() < deadline:
-        assert all(p.poll() is None for p in processes.values()), 'a node exited early'
-        time.sleep(0.1)
-    return condition()
-
-
-def rss_kb(pid):
-    for line in pathlib.Path(f'/proc/{pid}/status').read_text().splitlines():
-        if line.startswith('VmRSS:'):
-            return int(line.split()[1])
-    raise AssertionError(f'no VmRSS for process {pid}')
 
 
 @pytest.mark.parametrize('stop_signal', [signal.SIGINT, signal.SIGTERM])

@@ -35,6 +35,8 @@ class DelayCompensatedLaw:
     ----------
     clipped : int
         Commands clipped to ``max_force`` so far.
+    limited : int
+        Commands clipped to a caller's lower ``limit`` (see :meth:`command`) so far.
     """
 
     def __init__(self, design: Design, n_state: int, n_actuators: int, max_l: int = 0,
@@ -43,6 +45,7 @@ class DelayCompensatedLaw:
         self._n_actuators = n_actuators
         self._max_force = float(max_force)
         self.clipped = 0
+        self.limited = 0
         self._max_l = max(max_l, design.l)
         # The issued commands, oldest first, the last `max_l` of them in
         # _issued[_end - max_l:_end], so that the last l are one contiguous slice.  Each
@@ -82,7 +85,7 @@ class DelayCompensatedLaw:
         self._minus_state_gain = -design.gain[:, :self._n_state]
         self._minus_history_gain = -design.gain[:, self._n_state:]
 
-    def command(self, z: np.ndarray | tuple) -> np.ndarray:
+    def command(self, z: np.ndarray | tuple, limit: float | None = None) -> np.ndarray:
         """Compute and record the command for the state ``z``.
 
         Parameters
@@ -90,6 +93,10 @@ class DelayCompensatedLaw:
         z : array_like, shape (n_state,)
             Drifts [m] and drift velocities [m/s]; a tuple of floats (what the
             nodes' wire readers give) is used as it is, the cheapest.
+        limit : float, optional
+            A capacity [N] below ``max_force`` for this command (e.g. while a
+            controller rejoins a running episode): the command is clipped to
+            +-limit, kept so in the history, and counted in ``limited``.
 
         Returns
         -------
@@ -111,10 +118,16 @@ class DelayCompensatedLaw:
         values = u.tolist()
         if not all_finite(values):
             raise ControlLawError(f'command is not finite: {u}')
-        limit = self._max_force
-        if limit and max(map(abs, values)) > limit:
-            u = np.clip(u, -limit, limit)
+        peak = max(map(abs, values))
+        cap = self._max_force or np.inf
+        if peak > cap:
             self.clipped += 1
+        if limit is not None and limit < cap:
+            cap = limit
+            if peak > cap:
+                self.limited += 1
+        if peak > cap:
+            u = np.clip(u, -cap, cap)
         self._keep(u)
         return u
 

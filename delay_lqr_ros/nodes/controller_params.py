@@ -24,6 +24,12 @@ def flat_weight(matrix):
     return matrix.ravel().tolist()
 
 
+DEFAULT_REJOIN_TIME = 4.0
+"""Default ``rejoin_time`` [s]: the cap rises by max_force / 4 s (12.5 kN/s at the default
+max_force), so that a controller restarted in the paper's set-up during El Centro's strong
+motion commands no more in its first 100 samples after the hold than before it stopped
+(see docs/realtime.md, "Bumpless restart")."""
+
 CONTROLLER_SPECS = COMMON_SPECS + (
     Spec('q', DOUBLE_ARRAY, FromSetup(lambda s: flat_weight(s.Q)),
          'State weight Q: 2n diagonal entries, or the (2n)^2 entries of the full matrix '
@@ -42,6 +48,11 @@ CONTROLLER_SPECS = COMMON_SPECS + (
          "'dare' (augmented Riccati equation); both give the same gain", choices=METHODS),
     Spec('enabled', BOOL, True, 'false: command zero force (the uncontrolled building)'),
     MAX_FORCE_SPEC,
+    Spec('rejoin_time', DOUBLE, DEFAULT_REJOIN_TIME,
+         'Bumpless rejoin [s]: a controller that joins a running episode (or is enabled '
+         'during one) caps its command at max_force x t / rejoin_time for t < rejoin_time '
+         'after its zero-force hold; 0 = full capacity at once', low=0.0, high=3600.0,
+         unit='s'),
     Spec('max_drift', DOUBLE, DIVERGENCE_DRIFT, 'State envelope: a state with an interstory '
          "drift beyond it [m] is dropped ('implausible'); the default is the drift at which "
          'the plant stops a diverging run', low=0.0, high=1e6, low_open=True, unit='m'),
@@ -68,6 +79,12 @@ class ControllerConfig:
     max_l : int
         Longest delay in whole periods (sizes the command history).
     enabled : bool
+    max_force : float
+        Actuator capacity [N].
+    rejoin_time : float
+        Seconds over which a rejoining controller's force cap rises to ``max_force``.
+    max_drift, max_drift_velocity : float
+        The state envelope [m], [m/s].
     Q, R : ndarray
         The weights, shapes (2n, 2n) and (r, r).
     method : str
@@ -81,6 +98,7 @@ class ControllerConfig:
     max_l: int
     enabled: bool
     max_force: float
+    rejoin_time: float
     max_drift: float
     max_drift_velocity: float
     Q: np.ndarray = None
@@ -122,6 +140,6 @@ def check_controller(values, method=None):
                                        design_delay=delay)
     max_l, _ = decompose_delay(values['max_design_delay'], common.sample_period)
     return ControllerConfig(common, checked.design, max_l, values['enabled'],
-                            values['max_force'], values['max_drift'],
+                            values['max_force'], values['rejoin_time'], values['max_drift'],
                             values['max_drift_velocity'], Q, R, values['gain_method'],
                             designed_by)
