@@ -100,6 +100,8 @@ def test_controller_drops_malformed_states_and_answers_the_others(ros_context, b
     bad[4] = math.nan
     huge = z.copy()
     huge[0] = -math.inf
+    # (rejoin_time 0: a first state not at rest would start the rejoin ramp, not tested here)
+    controller.set_parameters([Parameter('rejoin_time', value=0.0)])
     for msg in (state(0), state(1, bad), state(1, huge), state(1, z[:4]),
                 state(1, names=['story_1', 'story_3', 'story_2']), state(1), state(1),
                 state(0), state(2)):

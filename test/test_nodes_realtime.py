@@ -26,11 +26,6 @@ use lambda = 0.199 s = 100 T - 1 ms: a switch falls 1 ms before a sample instant
 
 import functools
 import json
-import os
-import pathlib
-import signal
-import subprocess
-import sys
 import time
 
 import numpy as np
@@ -42,6 +37,7 @@ from conftest import require_rclpy
 require_rclpy()
 pytestmark = pytest.mark.ros
 
+from node_processes import node_env, start_nodes, stop, wait_for  # noqa: E402
 from delay_lqr_ros.core.config import default_config_path  # noqa: E402
 from delay_lqr_ros.core.discretization import decompose_delay, discretize  # noqa: E402
 from delay_lqr_ros.core.discretization import SampleIntegrator, transition  # noqa: E402
@@ -56,9 +52,7 @@ from delay_lqr_ros.nodes.plant.params import check_plant, PLANT_SPECS  # noqa: E
 from delay_lqr_ros.nodes.controller import ControllerNode  # noqa: E402
 from delay_lqr_ros.nodes.schedule import RELEASE_MARGIN, RESOLUTION_NS  # noqa: E402
 
-ROOT = pathlib.Path(__file__).resolve().parents[1]
 DELAY = 0.199
-NODES = ('recorder', 'delay', 'plant', 'controller')
 
 
 def application_ns(applied_delay, delay, period):
@@ -261,25 +255,13 @@ def params_file(tmp_path):
 
 def test_separate_processes_in_real_time_agree_with_lockstep(
         setup, params_file, tmp_path, subprocess_env):
-    env = dict(subprocess_env)
-    env['PYTHONPATH'] = os.pathsep.join(filter(None, [str(ROOT), env.get('PYTHONPATH')]))
-    processes = {
-        name: subprocess.Popen(
-            [sys.executable, '-m', f'delay_lqr_ros.nodes.{name}', '--ros-args', '--params-file',
-             str(params_file)],
-            env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-        for name in NODES}
     summary_path = tmp_path / 'out' / 'summary.json'
+    processes = start_nodes(node_env(subprocess_env), params_file, tmp_path / 'out', [])
     try:
-        deadline = time.monotonic() + 90.0
-        while not summary_path.exists() and time.monotonic() < deadline:
-            assert all(p.poll() is None for p in processes.values()), 'a node exited early'
-            time.sleep(0.2)
+        wait_for(summary_path.exists, processes)
         time.sleep(0.5)
     finally:
-        for process in processes.values():
-            process.send_signal(signal.SIGINT)
-        logs = {name: p.communicate(timeout=30)[0] for name, p in processes.items()}
+        logs = stop(processes)
     assert summary_path.exists(), logs
     summary = json.loads(summary_path.read_text())
     assert summary['samples'] == 1000 and summary['reason'] == 'completed', summary
