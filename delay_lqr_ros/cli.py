@@ -19,7 +19,7 @@ import warnings
 import numpy as np
 
 from .core.config import load_setup
-from .core.ground_motion import load_record
+from .core.ground_motion import load_record, time_past_record
 from .core.lqr import design_gain, weight_matrix
 from .core.setup_check import check_delays, check_setup
 from .core.simulation import saturate
@@ -117,8 +117,8 @@ def setup_from_args(args):
 def _warn_past_the_record(args, setup):
     """Say on stderr if the episode runs past the end of its record (the ground then rests)."""
     motion = load_record(setup.record)
-    beyond = setup.duration - motion.duration
-    if beyond > 1e-9 * setup.duration:
+    beyond = time_past_record(motion, setup.duration)
+    if beyond:
         print(f'delay-lqr {args.command}: warning: the episode ({setup.duration:g} s) runs '
               f'{beyond:.6g} s past the end of the record {motion.name!r} '
               f'({motion.duration:g} s): the ground is at rest for those {beyond:.6g} s',

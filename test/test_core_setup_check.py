@@ -86,3 +86,15 @@ def test_load_setup_checks_the_limits(tmp_path):
 def test_an_unknown_gain_method_is_named(setup):
     with pytest.raises(SetupError, match='gain_method: expected one of'):
         check_setup(setup, method='lmi')
+
+
+def test_the_time_past_the_end_of_the_record_is_reported(setup, tmp_path):
+    record = tmp_path / 'short.csv'
+    record.write_text('time,acc (g)\n' + ''.join(f'{0.01 * i:.2f},{0.1 * (-1) ** i}\n'
+                                                 for i in range(101)))  # 1 s
+    short = setup.with_changes(record=str(record), duration=1.5)
+    checked = check_setup(short, ground=True)
+    assert checked.past_record == pytest.approx(0.5, rel=1e-12)
+    assert not checked.ground[round(1.0 / 0.002) + 1:].any()  # the ground rests after 1 s
+    assert check_setup(short.with_changes(duration=1.0), ground=True).past_record == 0.0
+    assert check_setup(short).past_record == 0.0  # not asked for the ground: not read

@@ -138,3 +138,18 @@ def test_cli_record_option(capsys, tmp_path_factory, record):
     assert code == 2 and out == ''
     assert len(err.splitlines()) == 1 and err.startswith('delay-lqr simulate: error: ')
     assert path.stem in err
+
+
+def test_a_plant_episode_past_its_record_says_the_ground_rests(ros_context, tmp_path, capfd):
+    record = tmp_path / 'short.csv'
+    record.write_text('time,acc (g)\n' + ''.join(f'{0.01 * i:.2f},{0.1 * (-1) ** i}\n'
+                                                 for i in range(101)))  # 1 s
+    node = PlantNode(context=ros_context, namespace='/bad_records_short', parameter_overrides=[
+        Parameter('record', value=str(record)), Parameter('duration', value=1.5)])
+    try:
+        assert node.set_parameters([Parameter('duration', value=1.0)])[0].successful
+    finally:
+        node.destroy_node()
+    logged = capfd.readouterr().err
+    assert logged.count('the episode runs 0.5 s past the end of its record: the ground is at '
+                        'rest for its last 0.5 s') == 1, logged

@@ -19,7 +19,8 @@ from .record_files import (
 
 __all__ = ['bundled_records', 'episode_ground', 'episode_samples', 'GroundMotion',
            'GroundMotionError', 'load_record', 'MAX_EPISODE_SAMPLES', 'MAX_RECORD_BYTES',
-           'PAPER_RECORD', 'read_at2', 'read_csv', 'RECORD_ALIASES', 'STANDARD_GRAVITY']
+           'PAPER_RECORD', 'read_at2', 'read_csv', 'RECORD_ALIASES', 'STANDARD_GRAVITY',
+           'time_past_record']
 
 _DATA_PACKAGE = 'delay_lqr_ros'
 _DATA_DIR = 'data'
@@ -173,6 +174,16 @@ def episode_ground(record: str | os.PathLike | GroundMotion, pga_g: float, durat
     peak = max(float(np.max(np.abs(window))), abs(float(motion.sampled(duration, 1)[1])))
     scaled = rescaled(motion, peak, pga_g, f"record '{motion.name}' over [0, {duration:g} s]")
     return scaled.sampled(T, n)
+
+
+def time_past_record(motion: GroundMotion, duration: float) -> float:
+    """Return how long [s] an episode of ``duration`` runs past the end of ``motion``.
+
+    The ground rests there (see :meth:`GroundMotion.sampled`); 0 when the record covers the
+    episode (within 1e-9 relative).
+    """
+    beyond = float(duration) - motion.duration
+    return beyond if beyond > 1e-9 * duration else 0.0
 
 
 def _data_dir():

@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .discretization import NS_PER_S, seconds_to_ns
-from .ground_motion import episode_ground, episode_samples, load_record
+from .ground_motion import episode_ground, episode_samples, load_record, time_past_record
 from .lqr import check_weights, Design, design_gain, METHODS
 from .model import MAX_STORIES, ShearBuilding
 
@@ -130,6 +130,9 @@ class CheckedSetup:
         Samples N of the episode.
     ground : ndarray, shape (N + 1,), or None
         Ground acceleration [m/s^2] at kT (read-only), when asked for.
+    past_record : float
+        Seconds of the episode past the end of its record (the ground rests there), when the
+        ground was asked for; else 0.
     design : lqr.Design or None
         The gain for the design delay, when a method was given.
     """
@@ -137,6 +140,7 @@ class CheckedSetup:
     period_ns: int
     n_samples: int
     ground: np.ndarray = None
+    past_record: float = 0.0
     design: Design | None = None
 
 
@@ -186,14 +190,15 @@ def check_setup(setup: 'Setup', record_units: str | None = None, *, ground: bool
     if method is not None and method not in METHODS:
         raise SetupError(f'gain_method: expected one of {METHODS}, got {method!r}')
     motion = design = None
+    past = 0.0
     if ground:
-        motion = _ground(setup.record, _file_stamp(setup.record), record_units, setup.pga_g,
-                         setup.duration, period)
+        motion, past = _ground(setup.record, _file_stamp(setup.record), record_units,
+                               setup.pga_g, setup.duration, period)
     if method is not None:
         Q, R = np.asarray(setup.Q, float), np.asarray(setup.R, float)
         design = _design(setup.building, period, Q.tobytes(), R.tobytes(),
                          setup.design_delay, method)
-    return CheckedSetup(period_ns, n_samples, motion, design)
+    return CheckedSetup(period_ns, n_samples, motion, past, design)
 
 
 def _file_stamp(record):
@@ -207,9 +212,10 @@ def _file_stamp(record):
 
 @functools.lru_cache(maxsize=4)
 def _ground(record, stamp, units, pga_g, duration, sample_period):
-    motion = episode_ground(load_record(record, units), pga_g, duration, sample_period)
-    motion.flags.writeable = False
-    return motion
+    motion = load_record(record, units)
+    ground = episode_ground(motion, pga_g, duration, sample_period)
+    ground.flags.writeable = False
+    return ground, time_past_record(motion, duration)
 
 
 @functools.lru_cache(maxsize=4)

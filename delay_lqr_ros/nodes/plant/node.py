@@ -132,6 +132,10 @@ class PlantNode(Node):
             return
         stepper = RealtimeStepper if config.mode == REALTIME else LockstepStepper
         self._stepper = stepper(self, config, self._outputs, self._end)
+        if config.past_record:
+            self.get_logger().warning(
+                f'the episode runs {config.past_record:.6g} s past the end of its record: '
+                f'the ground is at rest for its last {config.past_record:.6g} s')
 
     def _waited_peers(self):
         """Return the names of the peers the episode waits for."""

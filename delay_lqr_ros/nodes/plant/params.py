@@ -23,8 +23,8 @@ PLANT_SPECS = COMMON_SPECS + (MODE_SPEC,) + (
     Spec('pga_g', DOUBLE, FromSetup(lambda s: float(s.pga_g)),
          'Peak ground acceleration over the episode [g]', BEFORE_EPISODE, low=0.0,
          high=MAX_PGA_G, low_open=True, unit='g'),
-    Spec('duration', DOUBLE, FromSetup(lambda s: float(s.duration)), 'Episode length [s]',
-         BEFORE_EPISODE, low=0.0, low_open=True, unit='s',
+    Spec('duration', DOUBLE, FromSetup(lambda s: float(s.duration)), 'Episode length [s]; '
+         'past the end of the record the ground rests (the plant warns)', BEFORE_EPISODE, low=0.0, low_open=True, unit='s',
          constraints='a multiple of sample_period'),
     Spec('force_limit', DOUBLE, FromSetup(lambda s: float(s.force_limit)),
          'Actuator force limit [N] applied to the force reaching the structure; 0 = none',
@@ -70,6 +70,8 @@ class PlantConfig:
     watchdog_timeout: float
     watchdog_action: str
     max_force: float
+    past_record: float = 0.0
+    """Seconds of the episode past the end of the record (the ground rests there)."""
 
 
 def check_plant(values):
@@ -96,4 +98,4 @@ def check_plant(values):
                        values['wait_for_recorder'], values['startup_delay'],
                        values['startup_timeout'], values['peer_timeout'], values['mode'],
                        values['watchdog_timeout'], values['watchdog_action'],
-                       values['max_force'])
+                       values['max_force'], checked.past_record)
