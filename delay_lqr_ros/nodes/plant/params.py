@@ -24,7 +24,8 @@ PLANT_SPECS = COMMON_SPECS + (MODE_SPEC,) + (
          'Peak ground acceleration over the episode [g]', BEFORE_EPISODE, low=0.0,
          high=MAX_PGA_G, low_open=True, unit='g'),
     Spec('duration', DOUBLE, FromSetup(lambda s: float(s.duration)), 'Episode length [s]; '
-         'past the end of the record the ground rests (the plant warns)', BEFORE_EPISODE, low=0.0, low_open=True, unit='s',
+         'past the end of the record the ground rests (the plant warns)', BEFORE_EPISODE,
+         low=0.0, low_open=True, unit='s',
          constraints='a multiple of sample_period'),
     Spec('force_limit', DOUBLE, FromSetup(lambda s: float(s.force_limit)),
          'Actuator force limit [N] applied to the force reaching the structure; 0 = none',
