@@ -1,11 +1,14 @@
-"""Control law buffer and the set-up file reader."""
+"""Control law buffer, its limit on a rejoin, and the set-up file reader."""
 
 import numpy as np
 import pytest
 
 from delay_lqr_ros.core.config import ConfigError, default_config_path, load_setup
 from delay_lqr_ros.core.controller import ControlLawError, DelayCompensatedLaw
-from delay_lqr_ros.core.lqr import Design
+from delay_lqr_ros.core.discretization import SampleIntegrator
+from delay_lqr_ros.core.force_schedule import ForceQueue
+from delay_lqr_ros.core.ground_motion import episode_ground
+from delay_lqr_ros.core.lqr import Design, design_gain
 
 
 def test_law_uses_its_own_past_commands():
@@ -114,3 +117,40 @@ def test_a_lower_limit_clips_the_command_and_the_history_keeps_what_was_issued()
     assert law.command(np.array([-1.0, 0.0]), limit=3.0)[0] == -0.5
     assert law.command(np.array([-20.0, 0.0]), limit=30.0)[0] == 10.0  # max_force still caps
     assert (law.limited, law.clipped) == (1, 1)
+
+
+@pytest.mark.parametrize('rejoin_samples, bound', [(0, (8.0, None)), (2000, (None, 1.5))])
+def test_a_restart_replayed_the_ramp_keeps_the_rejoin_within_the_force_before(
+        setup, rejoin_samples, bound):
+    """A controller stopped in El Centro and restarted: over 8x the force before, or at most 1.5x.
+
+    The paper's set-up, lambda = design delay = 0.2 s; the controller stops at 2 s and a new
+    one (empty history) starts 0.5 s later: zero force for l samples, then the law, its
+    command capped at max_force x j / rejoin_samples for its j-th command (the node's rule).
+    """
+    design = design_gain(setup.building, 0.002, setup.Q, setup.R, 0.2)
+    a, b, e = setup.building.state_space()
+    integrator = SampleIntegrator(a, b, e, 0.002)
+    ground = episode_ground(setup.record, setup.pga_g, 6.0, 0.002)
+    stop, restart, l, max_force = 1000, 1250, design.l, 50e3
+    law = DelayCompensatedLaw(design, 6, 1, max_force=max_force)
+    forces, z, commands = ForceQueue(np.zeros(1)), np.zeros(6), np.zeros(len(ground) - 1)
+    for k in range(len(ground) - 1):
+        if k == stop:
+            law = DelayCompensatedLaw(design, 6, 1, max_force=max_force)
+        if k < stop:
+            commands[k] = law.command(z)[0]
+        elif k >= restart + l:
+            j = k - restart - l + 1
+            limit = max_force * j / rejoin_samples if j < rejoin_samples else None
+            commands[k] = law.command(z, limit)[0]
+        elif k >= restart:
+            law.record(np.zeros(1))
+        forces.push(k * 2_000_000 + 200_000_000, commands[k:k + 1])
+        z = integrator.advance(z, ground[k], ground[k + 1],
+                               forces.segments(k * 2_000_000, (k + 1) * 2_000_000))
+    before = np.max(np.abs(commands[:stop]))
+    rejoined = np.max(np.abs(commands[restart + l:restart + l + 100])) / before
+    above, below = bound
+    assert above is None or rejoined > above
+    assert below is None or rejoined <= below

@@ -64,8 +64,10 @@ _TEXT = st.text(alphabet='abc019 .-', max_size=6)
 _FLOATS = st.lists(st.floats(-1e3, 1e3), min_size=1, max_size=3)
 WRONG_TYPE = {
     params.DOUBLE: st.one_of(_TEXT, st.booleans(), _FLOATS, st.none()),
+    # Texts that all read as numbers are a double array ('ros2 param set' sends [1e5] so).
     params.DOUBLE_ARRAY: st.one_of(_TEXT, st.booleans(), st.floats(-1, 1), st.integers(-5, 5),
-                                   st.lists(_TEXT, min_size=1, max_size=3),
+                                   st.lists(_TEXT, min_size=1, max_size=3).filter(
+                                       lambda texts: params.numeric_text(texts) is None),
                                    st.lists(st.booleans(), min_size=1, max_size=3),
                                    st.just([]), st.none()),
     params.INTEGER_ARRAY: st.one_of(_TEXT, st.booleans(), st.integers(1, 3), _FLOATS,

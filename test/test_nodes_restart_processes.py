@@ -4,9 +4,9 @@ The four nodes run as processes in real time with a design delay and an actual d
 0.2 s; the controller is killed in El Centro's strong motion and restarted 0.5 s later.  The
 restarted controller holds zero force for l = 100 samples (its history then holds the forces
 in flight), then rejoins with its force cap rising over ``rejoin_time``: its first 100
-commands after the hold stay within 1.5 times the peak command before the kill, where the law
-at full capacity at once (``rejoin_time: 0``) commands several times that peak
-(docs/realtime.md, "Bumpless restart").
+commands after the hold stay within 1.5 times the peak command before the kill (the law at
+full capacity at once commands several times that peak: test_core_controller_config.py
+replays such a restart deterministically; docs/realtime.md, "Bumpless restart").
 """
 
 import json
@@ -35,24 +35,21 @@ OVERRIDES = ['mode:=realtime', 'use_sim_time:=false', 'plant:duration:=20.0',
              f'controller:design_delay:={DELAY}', f'delay:delay:={DELAY}']
 
 
-@pytest.mark.parametrize('rejoin_time', [None, 0.0], ids=['default', 'no_ramp'])
 def test_a_controller_killed_and_restarted_mid_episode_rejoins_bumpless(
-        rejoin_time, tmp_path, subprocess_env):
-    """The default ramp keeps the rejoin within 1.5x; without it (rejoin_time 0), over 3x."""
+        tmp_path, subprocess_env):
     env = node_env(subprocess_env)
     out = tmp_path / 'out'
     params = default_config_path()
     processes = start_nodes(env, params, out, OVERRIDES)
     mcap = out / BAG_DIR / f'{BAG_DIR}.mcap'
     try:
-        # The bag grows once the episode runs; 1.5 s later El Centro's strong motion is on.
+        # The bag grows once the episode runs; 2.5 s later El Centro's strong motion is on.
         assert wait_for(lambda: mcap.exists() and mcap.stat().st_size > 50_000, processes)
-        time.sleep(1.5)
+        time.sleep(2.5)
         processes['controller'].send_signal(signal.SIGKILL)
         processes['controller'].communicate(timeout=30)
         time.sleep(0.5)
-        ramp = [] if rejoin_time is None else [f'controller:rejoin_time:={rejoin_time}']
-        processes['restarted'] = start_node(env, 'controller', params, out, OVERRIDES + ramp)
+        processes['restarted'] = start_node(env, 'controller', params, out, OVERRIDES)
         written = wait_for((out / SUMMARY_FILE).exists, {})
         time.sleep(0.5)
     finally:
@@ -73,7 +70,4 @@ def test_a_controller_killed_and_restarted_mid_episode_rejoins_bumpless(
     [takeover] = np.flatnonzero(command[first:])[:1] + first
     rejoined = np.abs(command[takeover:takeover + 100])
     assert len(rejoined) == 100, (first, last, len(command), report)
-    if rejoin_time is None:
-        assert rejoined.max() <= 1.5 * before, (before, rejoined)
-    else:
-        assert rejoined.max() > 3 * before, (before, rejoined)
+    assert rejoined.max() <= 1.5 * before, (before, rejoined)

@@ -166,6 +166,7 @@ class ControllerNode(Node):
             self._log_design('design')
         # What needs no design applies from the next state on.
         self._check_state = self._envelope(config.max_drift, config.max_drift_velocity)
+        self._rejoin_time = config.rejoin_time
         self._rejoin_samples = config.rejoin_time / config.common.sample_period
 
     def _envelope(self, max_drift, max_velocity):
@@ -239,7 +240,7 @@ class ControllerNode(Node):
             self.get_logger().info(
                 f'{why}: the law takes over after stamp {stamp} ns, its force cap rising to '
                 f'max_force {self._active.max_force:g} N over rejoin_time '
-                f'{self._active.rejoin_time:g} s')
+                f'{self._rejoin_time:g} s')
 
     def _next_cap(self):
         """Count one more command of the rejoin in progress; return its force cap [N]."""
