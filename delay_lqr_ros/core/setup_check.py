@@ -189,16 +189,16 @@ def check_setup(setup: 'Setup', record_units: str | None = None, *, ground: bool
     check_bounds('force_limit', setup.force_limit, 0.0)
     if method is not None and method not in METHODS:
         raise SetupError(f'gain_method: expected one of {METHODS}, got {method!r}')
-    motion = design = None
+    acceleration = design = None
     past = 0.0
     if ground:
-        motion, past = _ground(setup.record, _file_stamp(setup.record), record_units,
-                               setup.pga_g, setup.duration, period)
+        acceleration, past = _ground(setup.record, _file_stamp(setup.record), record_units,
+                                     setup.pga_g, setup.duration, period)
     if method is not None:
         Q, R = np.asarray(setup.Q, float), np.asarray(setup.R, float)
         design = _design(setup.building, period, Q.tobytes(), R.tobytes(),
                          setup.design_delay, method)
-    return CheckedSetup(period_ns, n_samples, motion, past, design)
+    return CheckedSetup(period_ns, n_samples, acceleration, past, design)
 
 
 def _file_stamp(record):

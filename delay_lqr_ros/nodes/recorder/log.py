@@ -310,12 +310,8 @@ class RealtimeLog(_ChannelLog):
         channels = {channel: (stamps - start, values)
                     for channel, (stamps, values) in received.items()}
         # Command k is the first one stamped start + kT; a sample without one counts as zero.
-        stamps, values = received['command']
-        k, off = np.divmod(stamps - start, period)
-        at_sample = np.flatnonzero((off == 0) & (k >= 0) & (k < count))
-        ks, first = np.unique(k[at_sample], return_index=True)
-        commands = np.zeros((count, self._r))
-        commands[ks] = values[at_sample[first]].reshape(-1, self._r)
+        commands, uncommanded = self._at_samples(*channels['command'], count, self._r)
+        commands[uncommanded] = 0.0
         channels['command'] = (np.arange(count) * period, commands)
         # The forces still held by the delay node when the episode ended act after its last
         # sample: entries stamped from N T on stand for them and never act on the histories.
@@ -338,7 +334,7 @@ class RealtimeLog(_ChannelLog):
             if i < len(latencies) and latencies[i] is not None and 0 <= k < count:
                 delays[k] = (applied[i][0] - commands[j][0] + latencies[i]) / NS_PER_S
         realtime['command_to_arrival_s'] = spread(delays[np.isfinite(delays)] * NS_PER_S)
-        command_gaps = runs(sorted(set(range(count)) - set(ks.tolist())))
+        command_gaps = runs(uncommanded.tolist())
         realtime['command_gaps'] = command_gaps[:LISTED_RUNS]
         realtime['command_gap_samples'] = run_length(command_gaps)
         return replace(result, realtime=realtime, applied_delay=delays)
