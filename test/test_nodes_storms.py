@@ -41,8 +41,11 @@ from conftest import require_rclpy
 require_rclpy()
 pytestmark = pytest.mark.ros
 
+from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.parameter_service import ParameterService  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
 
+from controller_rig import ControllerRig  # noqa: E402
 from delay_lqr_ros.harness import Episode  # noqa: E402
 
 STORM = pathlib.Path(__file__).resolve().parents[1] / 'bench' / 'parameter_storm.py'
@@ -60,6 +63,9 @@ BLOCKED = 0.2
 budget's 5 % and about 200 refusals a second of rclpy's 0.2 to 0.4 ms each, on a machine that
 others load (measured on the wall clock: 8 to 9 %; before the budget 27 to 32 %)."""
 PATIENT = {'plant': {'watchdog_timeout': 1.0}}
+REQUESTS = 400
+"""Invalid changes set at once in the budget's test: their checks take far more than the
+budget's 25 ms burst."""
 
 
 @pytest.fixture
@@ -124,3 +130,34 @@ def test_a_parameter_storm_in_real_time_leaves_the_loop_its_time(
     # ... and the loop went on: every sample, no watchdog trip.
     assert result.reason == 'completed' and result.samples == SAMPLES
     assert result.realtime['watchdog']['events'] == 0, result.realtime['watchdog']
+
+
+def test_the_budget_starts_when_the_controller_says_it_is_ready(ros_context):
+    """A storm that begins while the nodes start must not hold back the first sample.
+
+    Before the handshake, with no loop to protect, every change is checked in full; from the
+    moment the controller tells the plant it is ready, its first state may come at any tick,
+    and its changes take their time from the budget.  On the code before, the budget began
+    with the first state answered: a storm begun at start-up kept the controller checking
+    requests in full, its first state queued behind them (four processes: 2 s late).
+    """
+    rig = ControllerRig(ros_context)
+    try:
+        controller, _ = rig.start('/budget_at_ready', {}, {'state': JointState})
+        invalid = [Parameter('q', value=[-1.0] * 6)]
+
+        def refusals(requests):
+            reasons = [controller.set_parameters(invalid)[0].reason for _ in range(requests)]
+            return sum('not handled' in reason for reason in reasons)
+
+        assert not controller.readiness.ready
+        assert refusals(REQUESTS) == 0      # far past the burst: nothing to protect yet
+        for _ in range(200):
+            if controller.readiness.ready:
+                break
+            rig.executor.spin_once(timeout_sec=0.05)
+        assert controller.readiness.ready and not controller.in_episode()
+        assert refusals(REQUESTS) > 0
+        assert controller.get_parameter('q').value[0] > 0   # never taken
+    finally:
+        rig.close()

@@ -72,6 +72,8 @@ class LoopNode(LifecycleNode):
         self._command_line = None
         self._refused = None
         self._active = False
+        self.readiness = None
+        """The node's start-up handshake (:class:`.readiness.Readiness`), made by configure."""
         self.realtime_options = None
         """Real-time option -> 'off', 'applied: ...' or 'refused: ...', once configured."""
         self.episode_ended = False
@@ -235,8 +237,15 @@ class LoopNode(LifecycleNode):
         return self._params
 
     def _in_loop(self):
-        """Return True while the node takes part in an episode: its changes share a budget."""
-        return self.in_episode() and not self.episode_over()
+        """Return True while the node takes part in an episode: its changes share a budget.
+
+        From the moment the node has told the plant it is ready, not only from its first
+        sample: a storm that began before the episode would otherwise take the node's whole
+        time with full checks, hold back its first sample behind the requests queued, and so
+        keep the budget off (issue 23: the controller then answered its first state 2 s late).
+        """
+        ready = self.readiness is not None and self.readiness.ready
+        return (ready or self.in_episode()) and not self.episode_over()
 
     def _configure_once(self):
         """Run configure_loop, keeping what it creates for a cleanup to destroy."""
@@ -320,6 +329,7 @@ class LoopNode(LifecycleNode):
                 self.destroy_timer(entity)
         self._loop_entities = None
         self._guarded = []
+        self.readiness = None
 
     # The lifecycle transitions.
 

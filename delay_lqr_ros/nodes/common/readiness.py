@@ -69,6 +69,11 @@ class Readiness:
         self._timer = node.create_timer(
             POLL, self._poll, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
+    @property
+    def ready(self):
+        """True if the node last told the plant it is ready: its first sample may come now."""
+        return self._missing is not None and not self._missing[0]
+
     def _poll(self):
         missing = [what for what, matched in self._checks if not matched()]
         if not self._node.active:

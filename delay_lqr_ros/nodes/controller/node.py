@@ -57,7 +57,7 @@ class ControllerNode(LostSamples, OutputFeedback, AdaptiveMode, LoopNode):
         self.subscribe_adaptive()
         self._state_sub = self.create_subscription(
             JointState, topics.STATE, self._on_state, topics.LOOP_QOS, raw=True)
-        self._readiness = Readiness(self, (
+        self.readiness = Readiness(self, (
             (topics.STATE, self.inputs_matched),
             (topics.ACTUATOR_COMMAND,
              lambda: all_matched(self._command_pub, self, topics.ACTUATOR_COMMAND))),

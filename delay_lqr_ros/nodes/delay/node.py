@@ -100,7 +100,7 @@ class DelayNode(LoopNode):
         self._read, self._clipped = read_forwarded, clipped
         self._command_sub = self.create_subscription(
             JointState, topics.ACTUATOR_COMMAND, self._on_command, topics.LOOP_QOS, raw=True)
-        self._readiness = Readiness(self, (
+        self.readiness = Readiness(self, (
             (topics.ACTUATOR_COMMAND, lambda: self._command_sub.get_publisher_count() >= 1),
             (topics.APPLIED_FORCE,
              lambda: all_matched(self._applied_pub, self, topics.APPLIED_FORCE))),

@@ -105,7 +105,7 @@ class RecorderNode(AdaptiveDelayChannel, LoopChannels, EpisodeEnding, LoopNode):
             for topic, channel, layout, _ in inputs]
         self._subs.append(self._subscribe(
             String, topics.EPISODE_END, self._on_end, topics.LATCHED_QOS))
-        self._readiness = Readiness(self, [
+        self.readiness = Readiness(self, [
             (sub.topic_name, lambda sub=sub: sub.get_publisher_count() >= 1)
             for sub in self._subs])
         self._subscribe_adaptive_delay()
