@@ -50,4 +50,7 @@ def test_nothing_is_refused_while_no_loop_runs():
     budget.charge(1.0)
     assert budget.refusal() == ''
     running[0] = True
+    # What was handled before the loop was free: the loop starts with the whole burst.
+    assert budget.refusal() == ''
+    budget.charge(0.030)
     assert budget.refusal() != '' and budget.refused == 1

@@ -9,8 +9,8 @@ the end of the validation (and of the post-set callback, where a change is appli
 from the bucket, which refills at :data:`SHARE` of the wall time up to :data:`BURST`; while it
 is empty a request is refused in the pre-set callback, with the time to wait, before anything
 costly: it costs the loop only rclpy's own handling of the request.  It refuses only while the
-node takes part in an episode (lockstep or real time): with no loop running, a change waits
-for nothing.
+node takes part in an episode (lockstep or real time), from its start-up handshake on: with no
+loop running, a change waits for nothing.
 """
 
 import time
@@ -61,6 +61,13 @@ class CheckBudget:
                 f'the time (the real-time loop comes first); try again in {1e3 * wait:.0f} ms')
 
     def charge(self, seconds):
-        """Take the time [s] a request's handling took from the bucket (it may go below empty)."""
+        """Take the time [s] a request's handling took from the bucket (it may go below empty).
+
+        Nothing is taken while no loop runs: that time was free, and the loop starts with a
+        full bucket (charged, a storm at start-up left the bucket 2 s below empty when the
+        episode began, and every change was refused for the next 40 s).
+        """
+        if not self._applies():
+            return
         self._refill()
         self._level -= seconds
