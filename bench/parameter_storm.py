@@ -3,7 +3,9 @@
 Sends ``--rate`` requests a second for ``--duration`` seconds to ``<node>/set_parameters``
 (one request per tick of a wall-clock timer, never waiting for an answer), then waits up to
 ``--drain`` seconds for the answers still due and prints one JSON line: requests sent,
-answered, accepted, refused, and the first refusal's reason.  ``--kind``:
+answered, accepted, refused, the first refusal's reason, and ``answered_ns``, the wall-clock
+time (``time.time_ns``) each answer came in at, so that a caller can count those of its
+episode (a node busy with the storm's backlog answers seconds after the request).  ``--kind``:
 
 - ``invalid``: a ``q`` whose entries are all -1 (not positive semidefinite: refused, after the
   node has checked it);
@@ -53,10 +55,12 @@ def storm(target, q, rate, duration, kind, drain):
     if not client.wait_for_service(timeout_sec=DISCOVERY_TIMEOUT):
         raise RuntimeError(f'{target}/set_parameters: not found within {DISCOVERY_TIMEOUT:g} s')
     counts = {'sent': 0, 'answered': 0, 'accepted': 0, 'refused': 0, 'reason': None}
-    pending = []
+    pending, answered_ns = [], []
 
     def send():
-        pending.append(client.call_async(requests[counts['sent'] % len(requests)]))
+        future = client.call_async(requests[counts['sent'] % len(requests)])
+        future.add_done_callback(lambda _: answered_ns.append(time.time_ns()))
+        pending.append(future)
         counts['sent'] += 1
 
     def answered(future):
@@ -81,6 +85,7 @@ def storm(target, q, rate, duration, kind, drain):
         if future.done() and future.result() is not None:
             answered(future)
     counts['duration_s'] = duration
+    counts['answered_ns'] = sorted(answered_ns)
     executor.shutdown()
     node.destroy_node()
     return counts

@@ -11,6 +11,9 @@ What the test asserts holds on a loaded machine (margins generous: T = 10 ms, a 
 watchdog, a gentler controller, R x 100, whose peaks a late sample moves little):
 
 - every request is answered, an invalid ``q`` never taken, a valid one taken or refused;
+- a fair share of the answers came during the episode's samples: before the budget began at
+  the start-up handshake, the controller checked the storm's first requests in full, fell
+  seconds behind and worked off that backlog before the episode could start;
 - rclpy's set-parameters callbacks took at most :data:`BLOCKED` of the episode's wall time
   from the loop's thread, in CPU time of that thread (measured around them: a callback's wall
   time also counts the other processes that took the core meanwhile, which on a loaded
@@ -123,6 +126,13 @@ def test_a_parameter_storm_in_real_time_leaves_the_loop_its_time(
     else:
         assert final_q in (q, [1.01 * v for v in q]), final_q
         assert counts['accepted'] >= 1, counts
+    # The storm met the episode: its answers came while the samples ran, not before (a
+    # controller that checked every request in full worked off its backlog before the plant
+    # could start, and the loop never saw the storm).
+    begin = result.realtime['start_ns']
+    end = begin + round(at_rate.duration * 1e9)
+    during = sum(begin <= at <= end for at in counts['answered_ns'])
+    assert during >= RATE * at_rate.duration / 4, (during, counts['answered'])
     # Few of them reached the costly check, and they held the loop's thread little ...
     callbacks = blocked['callbacks']
     assert len(callbacks) >= counts['answered'] / 2
