@@ -198,7 +198,7 @@ def main():
                          f"{figures['drift']:.4f}", f"{figures['drift'] / reference:.2f}",
                          '' if storm is None else
                          f"{storm['sent']} / {storm['answered']} / {storm['accepted']}",
-                         '' if storm is None else storm['during'], figures['reason']])
+                         '' if storm is None else str(storm['during']), figures['reason']])
     print(f'real time, T = {period * 1e3:g} ms, {args.samples} samples, '
           f'{os.cpu_count()} cores')
     print_table(rows, ['run', 'load', 'late', 'missed ticks', 'watchdog events (samples)',
