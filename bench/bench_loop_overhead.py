@@ -7,10 +7,8 @@ Prints one table, best of ``--repeat`` timings of ``--calls`` calls each, on thi
   ``nodes.common.executor.timer_callback`` (its signature cached);
 - reading the wall clock: ``Clock(SYSTEM_TIME).now().nanoseconds`` (before) and
   ``nodes.common.wall_clock.now_ns`` (``time.time_ns``: the same clock);
-- one BLAS thread for a block: ``core.blas.blas_single_threaded`` (threadpoolctl's
-  ``threadpool_limits``, which reads the loaded libraries each time) against a
-  ``ThreadpoolController`` made once, whose ``limit`` does not read them again (not adopted:
-  see docs/benchmarks.md);
+- one BLAS thread for a block: threadpoolctl's ``threadpool_limits`` (before: it reads the
+  loaded libraries each time) and ``core.blas.blas_single_threaded`` (they are found once);
 - the controller's check of a ``q`` change (``check_controller``, what each request of a
   parameter storm costs the loop; it opens a BLAS block of its own): an invalid ``q`` (all
   -1) and a valid one (times 1.01, its design cached).
@@ -26,7 +24,7 @@ import os
 import timeit
 
 from rclpy.clock import Clock, ClockType
-from threadpoolctl import ThreadpoolController
+from threadpoolctl import threadpool_limits
 
 from delay_lqr_ros.core.blas import blas_single_threaded
 from delay_lqr_ros.core.config import load_setup
@@ -41,13 +39,13 @@ class _Node:
         """Stand for a node's timer callback."""
 
 
-def _one_thread():
+def _one_thread_before():
+    threadpool_limits(limits=1, user_api='blas').restore_original_limits()
+
+
+def _one_thread_now():
     with blas_single_threaded():
         pass
-
-
-def _one_thread_by(controller):
-    return lambda: controller.limit(limits=1, user_api='blas').restore_original_limits()
 
 
 def _q_checks():
@@ -84,9 +82,8 @@ def main():
         ('wall clock', 'Clock.now().nanoseconds', lambda: clock.now().nanoseconds,
          args.calls),
         ('wall clock', 'wall_clock.now_ns', now_ns, args.calls),
-        ('one BLAS thread for a block', 'blas_single_threaded', _one_thread, slow),
-        ('one BLAS thread for a block', 'a ThreadpoolController made once',
-         _one_thread_by(ThreadpoolController()), slow),
+        ('one BLAS thread for a block', 'threadpool_limits (before)', _one_thread_before, slow),
+        ('one BLAS thread for a block', 'blas_single_threaded', _one_thread_now, slow),
         ('check of a q change', 'invalid q', check_invalid, slow),
         ('check of a q change', 'valid q, design cached', check_valid, slow),
     ]
