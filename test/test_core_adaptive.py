@@ -9,6 +9,7 @@ alone is under test.
 """
 
 import functools
+import itertools
 
 import numpy as np
 import pytest
@@ -21,6 +22,7 @@ from delay_lqr_ros.core.delay_estimation import DelayEstimate
 from delay_lqr_ros.core.delay_profile import DelayProfile, DelayProfileError
 from delay_lqr_ros.core.ground_motion import episode_ground
 from delay_lqr_ros.core.lqr import design_gain, WeightError
+from delay_lqr_ros.core.sensors import SensorNoise, Sensors
 from delay_lqr_ros.core.simulation import simulate
 
 SETUP = load_setup()
@@ -261,3 +263,55 @@ def test_a_delay_beyond_the_allowed_designs_is_seen_and_refused_in_the_loop():
     assert run.switches == [] and np.all(run.design_delay == 0.020)
     assert run.refusals and all('outside [0, 0.022]' in r.reason for r in run.refusals)
     assert abs(run.estimate[-1] - 0.024) < T / 10 and law.status()['level'] == 'WARN'
+
+
+class RecordingEstimator(ScriptedEstimator):
+    """Keeps what the law hands it each sample; estimates the design delay throughout."""
+
+    def __init__(self, delay):
+        super().__init__(itertools.repeat(delay))
+        self.readings = []
+
+    def update(self, command, accel, ground, force=None):
+        self.readings.append((np.array(accel), ground))
+        return super().update(command, accel, ground, force)
+
+
+def test_sensor_noise_reaches_the_estimator_and_nothing_else():
+    ground = episode_ground(SETUP.record, SETUP.pga_g, 1.0, T)
+    design = designer(0.02)
+    profile = DelayProfile.constant(0.02)
+    sensors = Sensors(BUILDING, floor_rms=0.03, ground_rms=0.05)
+    runs = {}
+    for name, noise in (('none', None), ('noisy', SensorNoise(sensors, 4)),
+                        ('silent', SensorNoise(Sensors(BUILDING), 4))):
+        estimator = RecordingEstimator(0.02)
+        law = AdaptiveLaw(design, N_STATES, N_ACTUATORS, estimator,
+                          RedesignSettings(0.05), T, designer)
+        runs[name] = (simulate_delay_profile(BUILDING, T, ground, design, profile, law,
+                                             noise=noise), estimator.readings)
+    # The structure's response is the same: the noise is only in what the estimator reads.
+    for name in ('drift', 'accel', 'command', 'applied'):
+        np.testing.assert_array_equal(getattr(runs['noisy'][0].result, name),
+                                      getattr(runs['none'][0].result, name))
+    # What it reads: the accelerations plus the draws of the same seeded noise, floors first.
+    run, readings = runs['noisy']
+    draws = SensorNoise(sensors, 4).draws(len(readings))
+    np.testing.assert_array_equal(np.array([accel for accel, _ in readings]),
+                                  run.result.accel + draws[:, :BUILDING.n_stories])
+    np.testing.assert_array_equal([g for _, g in readings], ground[:len(readings)] + draws[:, -1])
+    # Noise of rms 0 reads the accelerations as they are.
+    assert all(np.array_equal(a, b) and g == h for (a, g), (b, h)
+               in zip(runs['silent'][1], runs['none'][1]))
+
+
+def test_sensor_noise_of_another_sensor_set_is_refused_by_name():
+    ground = episode_ground(SETUP.record, SETUP.pga_g, 0.1, T)
+    design = designer(0.02)
+    law = AdaptiveLaw(design, N_STATES, N_ACTUATORS, RecordingEstimator(0.02),
+                      RedesignSettings(0.05), T, designer)
+    noise = SensorNoise(Sensors(BUILDING, floors=(1, 3), ground=False), 0)
+    with pytest.raises(ValueError, match=r'noise: expected the channels of every floor and the '
+                                         r'ground \(4\), got 2'):
+        simulate_delay_profile(BUILDING, T, ground, design, DelayProfile.constant(0.02), law,
+                               noise=noise)

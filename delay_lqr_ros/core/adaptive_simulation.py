@@ -17,6 +17,7 @@ from .discretization import SampleIntegrator, seconds_to_ns
 from .force_schedule import ForceQueue
 from .lqr import Design
 from .model import ShearBuilding
+from .sensors import SensorNoise
 from .simulation import is_diverged, saturate, SimulationResult
 from .stability import spectral_radius
 
@@ -52,7 +53,8 @@ class AdaptiveRun:
 def simulate_delay_profile(building: ShearBuilding, sample_period: float, ground,
                            design: Design, profile: DelayProfile,
                            adaptive: AdaptiveLaw | None = None,
-                           force_limit: float = 0.0, load_cell: bool = False) -> AdaptiveRun:
+                           force_limit: float = 0.0, load_cell: bool = False,
+                           noise: SensorNoise | None = None) -> AdaptiveRun:
     """Simulate the closed loop while the actual delay follows ``profile``.
 
     Parameters
@@ -72,6 +74,10 @@ def simulate_delay_profile(building: ShearBuilding, sample_period: float, ground
         Actuator force limit [N] on the force that reaches the structure; 0 means none.
     load_cell : bool
         Give the adaptive law's estimator the force acting at kT, as a load cell would.
+    noise : sensors.SensorNoise, optional
+        Noise on what the adaptive law's estimator reads, one draw a sample: every floor's
+        accelerometer, then the ground's (a ``Sensors`` of every floor and the ground).  The
+        run's own accelerations stay noise-free.
 
     Returns
     -------
@@ -79,6 +85,9 @@ def simulate_delay_profile(building: ShearBuilding, sample_period: float, ground
     """
     ground = np.asarray(ground, dtype=float)
     n_samples = ground.size - 1
+    if noise is not None and noise.n_channels != building.n_stories + 1:
+        raise ValueError(f'noise: expected the channels of every floor and the ground '
+                         f'({building.n_stories + 1}), got {noise.n_channels}')
     a, b, e = building.state_space()
     ca, da = building.absolute_acceleration_output()
     integrator = SampleIntegrator(a, b, e, sample_period, ca, da)
@@ -112,7 +121,12 @@ def simulate_delay_profile(building: ShearBuilding, sample_period: float, ground
         out = integrator.advance(z, ground[k], ground[k + 1], segments)
         z, accel[k] = out[:2 * n_stories], out[2 * n_stories:]
         if adaptive is not None:
-            estimate = adaptive.observe(accel[k], ground[k], applied[k] if load_cell else None)
+            read_accel, read_ground = accel[k], ground[k]
+            if noise is not None:
+                drawn = noise.draw()
+                read_accel, read_ground = read_accel + drawn[:n_stories], read_ground + drawn[-1]
+            estimate = adaptive.observe(read_accel, read_ground,
+                                        applied[k] if load_cell else None)
             estimates[k], confidences[k] = estimate.delay, estimate.confidence
 
     end = n_samples if diverged_at is None else diverged_at

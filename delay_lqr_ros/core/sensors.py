@@ -173,6 +173,11 @@ class SensorNoise:
         self._rms = sensors.rms
         self._generator = np.random.Generator(np.random.PCG64(check_seed(seed)))
 
+    @property
+    def n_channels(self) -> int:
+        """Number of channels a draw has a value for."""
+        return self._rms.size
+
     def draw(self) -> np.ndarray:
         """Return the noise of the next sample, one value per channel in channel order.
 
