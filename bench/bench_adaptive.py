@@ -4,10 +4,11 @@ Prints the tables of docs/adaptive.md (El Centro at 0.12 g, T = 2 ms, full 8 s e
 the estimator's accuracy at constant delays, without and with white noise on every
 accelerometer (with and without the bank of predictors, memory 0 being the window alone; over
 several noise seeds at 0.0294 m/s^2; at the benchmark's level, 0.17 m/s^2), the Cramer-Rao
-bound of the delay beside the estimator's standard error, a step that breaks a fixed design,
-a ramp it cannot follow, a drift too fast for the estimator (at 20 ms/s), the adaptive law
-under a matched constant delay, and the estimator's cost per sample (wall time; the only
-number here that depends on the machine).
+bound of the delay beside the estimator's standard error, a step that breaks a fixed design and
+a ramp it cannot follow (each also with the estimator reading noisy accelerations), a drift
+too fast for the estimator (at 20 ms/s), the adaptive law under a matched constant delay, and
+the estimator's cost per sample (wall time; the only number here that depends on the
+machine).
 
     PYTHONPATH=. python bench/bench_adaptive.py [--duration S]
 """
@@ -25,7 +26,7 @@ from delay_lqr_ros.core.delay_estimation import DelayEstimator
 from delay_lqr_ros.core.delay_information import delay_bound, delay_sensitivity
 from delay_lqr_ros.core.delay_profile import DelayProfile
 from delay_lqr_ros.core.estimator import DEFAULT_ACCEL_RMS
-from delay_lqr_ros.core.sensors import REALISTIC_ACCEL_RMS
+from delay_lqr_ros.core.sensors import REALISTIC_ACCEL_RMS, SensorNoise, Sensors
 from delay_lqr_ros.core.ground_motion import episode_ground, STANDARD_GRAVITY
 from delay_lqr_ros.core.lqr import design_gain
 from delay_lqr_ros.core.simulation import simulate
@@ -62,6 +63,8 @@ MEMORY = inspect.signature(DelayEstimator).parameters['memory'].default
 LONG_MEMORY = 8.0
 """A memory [s] as long as the episode: the most the accumulated cost can hold here."""
 
+PROFILE_NOISES = (0.0, DEFAULT_ACCEL_RMS, REALISTIC_ACCEL_RMS)
+"""Accelerometer noise rms [m/s^2] of the step's and the ramp's adaptive rows."""
 SEEDS = range(1, 9)
 """Noise seeds of :func:`seed_spread_row`."""
 
@@ -180,38 +183,72 @@ def _peaks_cm(run):
     return np.array(run.result.peaks()['drift_m']) * 100
 
 
-def step_rows(duration, at=3.0):
-    """Return the rows of the step 0.020 -> 0.024 s at ``at`` [s] (designed for 0.020 s)."""
+PROFILE_NOISE_SEED = 1
+"""Seed of the accelerometer noise of the noisy step and ramp rows."""
+
+
+def adaptive_run(acceleration, profile, design_delay, largest, noise=0.0):
+    """Run the adaptive law under ``profile``; return its AdaptiveRun.
+
+    Its estimator reads the accelerations with white noise of rms ``noise`` [m/s^2] on every
+    accelerometer, the ground's too (0: none), seeded :data:`PROFILE_NOISE_SEED`.
+    """
+    options, readings = {}, None
+    if noise:
+        options = {'accel_noise': noise}
+        readings = SensorNoise(Sensors(BUILDING, floor_rms=noise, ground_rms=noise),
+                               PROFILE_NOISE_SEED)
+    law = adaptive_law(BUILDING, T, SETUP.Q, SETUP.R, design_delay, largest, estimator=options)
+    return simulate_delay_profile(BUILDING, T, acceleration, law.design, profile, law,
+                                  noise=readings)
+
+
+def _named(name, noise):
+    return f'{name}, noise {noise:.4f} m/s^2' if noise else name
+
+
+def step_rows(duration, at=3.0, noises=(0.0,)):
+    """Return the rows of the step 0.020 -> 0.024 s at ``at`` [s] (designed for 0.020 s).
+
+    One adaptive row for each accelerometer noise rms of ``noises`` (see :func:`adaptive_run`).
+    """
     acceleration = ground(duration)
     profile = DelayProfile.step(0.020, 0.024, at)
     fixed = simulate_delay_profile(BUILDING, T, acceleration, design(0.020), profile)
-    law = adaptive_law(BUILDING, T, SETUP.Q, SETUP.R, 0.020, 0.05)
-    adaptive = simulate_delay_profile(BUILDING, T, acceleration, law.design, profile, law)
     matched = simulate_delay_profile(BUILDING, T, acceleration, design(0.024),
                                      DelayProfile.constant(0.024))
     diverged = fixed.result.diverged_at
     rows = [f'| fixed (0.020 s) | {"at %.2f s" % (diverged * T) if diverged else "no"} | '
             f'{fixed.result.spectral_radius:.4f} | - | - | - |']
-    worst = np.max(np.abs(_peaks_cm(adaptive) / _peaks_cm(matched) - 1)) * 100
-    switches = ', '.join(f'{s.old_delay * 1e3:.3f} -> {s.new_delay * 1e3:.3f} ms at '
-                         f'{s.sample * T:.3f} s' for s in adaptive.switches)
-    rows.append(f'| adaptive | no | {adaptive.result.spectral_radius:.4f} | '
-                f'{" / ".join("%.3f" % p for p in _peaks_cm(adaptive))} | {worst:.1f} % | '
-                f'{switches} |')
+    for noise in noises:
+        adaptive = adaptive_run(acceleration, profile, 0.020, 0.05, noise)
+        diverged = adaptive.result.diverged_at
+        worst = np.max(np.abs(_peaks_cm(adaptive) / _peaks_cm(matched) - 1)) * 100
+        switches = ', '.join(f'{s.old_delay * 1e3:.3f} -> {s.new_delay * 1e3:.3f} ms at '
+                             f'{s.sample * T:.3f} s' for s in adaptive.switches)
+        rows.append(f'| {_named("adaptive", noise)} | '
+                    f'{"at %.2f s" % (diverged * T) if diverged else "no"} | '
+                    f'{adaptive.result.spectral_radius:.4f} | '
+                    f'{" / ".join("%.3f" % p for p in _peaks_cm(adaptive))} | {worst:.1f} % | '
+                    f'{switches} |')
     rows.append(f'| matched (0.024 s throughout) | no | {matched.result.spectral_radius:.4f} | '
                 f'{" / ".join("%.3f" % p for p in _peaks_cm(matched))} | - | - |')
     return rows
 
 
-def ramp_rows(duration):
-    """Return the rows of the ramp 0.2 -> 0.3 s over the episode (designed for 0.2 s)."""
+def ramp_rows(duration, noises=(0.0,)):
+    """Return the rows of the ramp 0.2 -> 0.3 s over the episode (designed for 0.2 s).
+
+    One adaptive row for each accelerometer noise rms of ``noises`` (see :func:`adaptive_run`).
+    """
     acceleration = ground(duration)
     profile = DelayProfile.ramp(0.2, 0.3, 0.0, duration)
     fixed = simulate_delay_profile(BUILDING, T, acceleration, design(0.2), profile)
-    law = adaptive_law(BUILDING, T, SETUP.Q, SETUP.R, 0.2, 0.35)
-    adaptive = simulate_delay_profile(BUILDING, T, acceleration, law.design, profile, law)
     rows = []
-    for name, run in (('fixed (0.2 s)', fixed), ('adaptive', adaptive)):
+    runs = [('fixed (0.2 s)', fixed)] + [
+        (_named('adaptive', noise), adaptive_run(acceleration, profile, 0.2, 0.35, noise))
+        for noise in noises]
+    for name, run in runs:
         diverged = run.result.diverged_at
         after = run.result.time >= strong_motion_onset(acceleration) + 1.0
         lag = np.max(np.abs(run.actual_delay - run.design_delay)[after])
@@ -311,12 +348,12 @@ def main(argv=None):
     print('| controller | diverged | final spectral radius | peak drift per story [cm] | '
           'worst story vs matched | switches |')
     print('|---|---|---|---|---|---|')
-    print('\n'.join(step_rows(d)))
+    print('\n'.join(step_rows(d, noises=PROFILE_NOISES)))
     print(f'\nRamp 0.2 -> 0.3 s over {d:g} s, designed for 0.2 s\n')
     print('| controller | diverged | last design delay [s] | final spectral radius | '
           'peak drift per story [cm] | switches | largest design lag from onset + 1 s [ms] |')
     print('|---|---|---|---|---|---|---|')
-    print('\n'.join(ramp_rows(d)))
+    print('\n'.join(ramp_rows(d, noises=PROFILE_NOISES)))
     print('\nDrifts from 0.2 s, designed for 0.2 s (the episode as given)\n')
     print('| drift [ms/s] | episode [s] | stable | final spectral radius | switches | '
           'confident from onset + 1 s | median confidence | design lag at the end [ms] |')

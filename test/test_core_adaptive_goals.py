@@ -99,7 +99,8 @@ def test_docs_quote_the_bench_script():
             bench.accuracy_row(0.0213, 0.020, 0.05, 8.0, bench.DEFAULT_ACCEL_RMS)[0],
             *noisy,
             bench.window_information_row(0.0213, 0.020, 0.05, 8.0, bench.DEFAULT_ACCEL_RMS),
-            bench.matched_row(0.02, 8.0), *bench.step_rows(8.0),
+            bench.matched_row(0.02, 8.0), *bench.step_rows(8.0, noises=bench.PROFILE_NOISES),
+            *bench.ramp_rows(8.0, noises=bench.PROFILE_NOISES),
             # At the benchmark's level the short delay is found 1.25 s into strong motion,
             # with the default memory and one as long as the episode.
             *(bench.accuracy_row(0.0213, 0.020, 0.05, 8.0, bench.REALISTIC_ACCEL_RMS, memory)[0]
