@@ -11,8 +11,9 @@ from delay_lqr_ros.core.config import load_setup
 from delay_lqr_ros.core.delay_profile import DelayProfile
 from delay_lqr_ros.core.ground_motion import episode_ground
 from delay_lqr_ros.core.lqr import design_gain
+from delay_lqr_ros.core.sensors import SensorNoise, Sensors
 from delay_lqr_ros.study.cases import expand
-from delay_lqr_ros.study.methods import STUDY_METHODS
+from delay_lqr_ros.study.methods import sensor_seed, STUDY_METHODS
 from delay_lqr_ros.study.spec import parse_spec, SpecError
 from study_runs import run_spec
 
@@ -105,3 +106,27 @@ def test_the_adaptive_method_follows_a_step_that_breaks_the_fixed_design():
                                      design_gain(SETUP.building, T, SETUP.Q, SETUP.R, 0.024),
                                      DelayProfile.step(0.02, 0.024, 0.5)).result.peaks()
     assert np.max(np.array(adaptive['drift_m']) / matched['drift_m']) < 1.1
+
+
+def test_an_adaptive_case_reads_the_noise_of_its_factors():
+    rows = run_spec('duration: 1.5\nchange_at: 0.5\nadaptive_margin: 0.008\nseed: 3\n'
+                    'methods: [adaptive]\nfactors: {design_delay: 0.02, delay_step: 0.004, '
+                    'floor_noise_rms: [0.0, 0.0294], ground_noise_rms: 0.05}')
+    noisy = {row['floor_noise_rms']: row for row in rows}
+    ground = episode_ground(SETUP.record, SETUP.pga_g, 1.5, T)
+    profile = DelayProfile.step(0.02, 0.024, 0.5)
+    for floor_rms, row in noisy.items():
+        # The reference: the core's run, its estimator reading the same seeded noise.
+        sensors = Sensors(SETUP.building, floor_rms=floor_rms, ground_rms=0.05)
+        options = {'ground_noise': 0.05, **({'accel_noise': floor_rms} if floor_rms else {})}
+        law = adaptive_law(SETUP.building, T, SETUP.Q, SETUP.R, 0.02, 0.028, estimator=options)
+        run = simulate_delay_profile(
+            SETUP.building, T, ground, law.design, profile, law,
+            noise=SensorNoise(sensors, sensor_seed(3, row['scenario'])))
+        np.testing.assert_allclose(row['drift_m'], run.result.peaks()['drift_m'], rtol=1e-12)
+        assert row['switches'] == len(run.switches)
+        assert row['last_design_delay'] == law.design.delay
+    # Without noise on any accelerometer the run is another one.
+    exact = adaptive_law(SETUP.building, T, SETUP.Q, SETUP.R, 0.02, 0.028)
+    clean = simulate_delay_profile(SETUP.building, T, ground, exact.design, profile, exact)
+    assert [s.sample for s in clean.switches] != [s.sample for s in run.switches]

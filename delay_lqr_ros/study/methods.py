@@ -21,8 +21,11 @@
 ``adaptive``
     The augmented law that tracks the actual delay: it starts from the ``augmented`` design
     for the design delay, estimates the delay online and re-designs for it
-    (:func:`delay_lqr_ros.core.adaptive.adaptive_law`, docs/adaptive.md).  Its cases run one
-    by one through the reference simulation (see :mod:`.varying`), not the batch.
+    (:func:`delay_lqr_ros.core.adaptive.adaptive_law`, docs/adaptive.md).  Its estimator reads
+    every floor's accelerometer and the ground's, with the noise of the factors
+    ``floor_noise_rms`` and ``ground_noise_rms``; the law feeds back the exact state.  Its
+    cases run one by one through the reference simulation (see :mod:`.varying`), not the
+    batch.
 
 A Smith-predictor form of the LQR (the no-delay gain applied to the state
 predicted with the model and the buffered commands) is the same law as
@@ -124,12 +127,15 @@ def sensor_seed(seed: int, scenario: int) -> int:
 
 
 def case_feedback(name, building, floor_noise_rms, ground_noise_rms, seed):
-    """Return a case's feedback for the batched core: None (the state) or its sensors.
+    """Return a case's sensors: None (the exact state and accelerations) or its sensors.
+
+    A ``FILTERED_METHODS`` case is fed back the estimate from them (in the batched core); an
+    ``adaptive`` one with noise feeds back the state, and its delay estimator reads them.
 
     Parameters
     ----------
     name : str
-        The method; only ``FILTERED_METHODS`` are fed from sensors.
+        The method.
     building : ShearBuilding
         The nominal model (the filter's).
     floor_noise_rms, ground_noise_rms : float
@@ -141,7 +147,8 @@ def case_feedback(name, building, floor_noise_rms, ground_noise_rms, seed):
     -------
     core.batch_estimator.SensorFeedback or None
     """
-    if name not in FILTERED_METHODS:
+    noisy = floor_noise_rms > 0 or ground_noise_rms > 0
+    if name not in FILTERED_METHODS and not (name == 'adaptive' and noisy):
         return None
     sensors = Sensors(building, floor_rms=floor_noise_rms, ground_rms=ground_noise_rms)
     return SensorFeedback(sensors, seed)

@@ -21,6 +21,7 @@ from ..core.adaptive_simulation import simulate_delay_profile
 from ..core.batch import simulate_cases
 from ..core.batch_profile import simulate_profiles
 from ..core.delay_profile import DelayProfile
+from ..core.sensors import SensorNoise
 
 ADAPTIVE = 'adaptive'
 
@@ -61,12 +62,24 @@ def delay_profile(delay, step, drift, change_at, duration):
     return DelayProfile.constant(delay)
 
 
-def _adaptive_case(plant, nominal, setup, ground, design_delay, profile, margin):
-    """Run one adaptive case; return its metrics (as one case of simulate_cases) and record."""
+def _adaptive_case(plant, nominal, setup, ground, design_delay, profile, margin, sensed=None):
+    """Run one adaptive case; return its metrics (as one case of simulate_cases) and record.
+
+    ``sensed``: the accelerometers its estimator reads (a SensorFeedback), None for exact ones.
+    The estimator is told their noise; a floor noise of 0 leaves its default (it needs one).
+    """
+    options, noise = {}, None
+    if sensed is not None:
+        sensors = sensed.sensors
+        noise = SensorNoise(sensors, sensed.seed)
+        if sensors.floor_rms[0] > 0:
+            options['accel_noise'] = sensors.floor_rms[0]
+        if sensors.ground_rms > 0:
+            options['ground_noise'] = sensors.ground_rms
     law = adaptive_law(nominal, setup.sample_period, setup.Q, setup.R, design_delay,
-                       design_delay + margin)
+                       design_delay + margin, estimator=options)
     run = simulate_delay_profile(plant, setup.sample_period, ground, law.design, profile, law,
-                                 setup.force_limit)
+                                 setup.force_limit, noise=noise)
     result = run.result
     n_stories, n_actuators = plant.n_stories, plant.n_actuators
 
@@ -109,7 +122,8 @@ def simulate_batch(plants, nominal, setup, ground, designs, cases, change_at, ma
     releases : ndarray, shape (C, N), optional
         Jittered release instants (cases with a constant delay only).
     feedback : list of (core.batch_estimator.SensorFeedback or None), optional
-        Each case's acceleration feedback (fixed designs at a constant delay only).
+        Each case's sensors (:func:`.methods.case_feedback`): a fixed design's acceleration
+        feedback (at a constant delay only), or what an adaptive case's estimator reads.
 
     Returns
     -------
@@ -145,7 +159,7 @@ def simulate_batch(plants, nominal, setup, ground, designs, cases, change_at, ma
         out[key][fixed] = values
     for c in np.flatnonzero(adaptive):
         case = _adaptive_case(plants[c], nominal, setup, ground, float(cases['design_delay'][c]),
-                              profiles[c], margin)
+                              profiles[c], margin, None if feedback is None else feedback[c])
         for key, value in case.items():
             out[key][c] = value
     return out
