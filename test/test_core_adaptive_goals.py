@@ -99,8 +99,6 @@ def test_docs_quote_the_bench_script():
             bench.accuracy_row(0.0213, 0.020, 0.05, 8.0, bench.DEFAULT_ACCEL_RMS)[0],
             *noisy,
             bench.window_information_row(0.0213, 0.020, 0.05, 8.0, bench.DEFAULT_ACCEL_RMS),
-            bench.matched_row(0.02, 8.0), *bench.step_rows(8.0, noises=bench.PROFILE_NOISES),
-            *bench.ramp_rows(8.0, noises=bench.PROFILE_NOISES),
             # At the benchmark's level the short delay is found 1.25 s into strong motion,
             # with the default memory and one as long as the episode.
             *(bench.accuracy_row(0.0213, 0.020, 0.05, 8.0, bench.REALISTIC_ACCEL_RMS, memory)[0]
@@ -112,6 +110,15 @@ def test_docs_quote_the_bench_script():
     onset = bench.strong_motion_onset(bench.ground(8.0))
     within = [float(row.strip('|').split('|')[-1]) for row in noisy]
     assert within[0] - onset < 1.0 and within[1] == 8.0
+
+
+def test_docs_quote_the_step_the_ramp_and_the_matched_delay():
+    """The profile tables of the bench script, with noise on what the estimator reads too."""
+    bench = bench_adaptive()
+    page = (ROOT / 'docs' / 'adaptive.md').read_text(encoding='utf-8')
+    for row in (bench.matched_row(0.02, 8.0), *bench.step_rows(8.0, noises=bench.PROFILE_NOISES),
+                *bench.ramp_rows(8.0, noises=bench.PROFILE_NOISES)):
+        assert row in page
 
 
 def test_docs_quote_what_the_accelerations_can_tell():
