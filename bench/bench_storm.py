@@ -103,13 +103,17 @@ def episode(setup, *, storm=None, rate=200.0, design=None, overrides=None):
                 process.wait()
 
     result, counts = in_process(setup, overrides, around=stormed, timeout=120.0)
-    report = result.realtime
+    return row_figures(setup, result.realtime, result.samples, max(result.peaks()['drift_m']),
+                       result.reason, counts or None)
+
+
+def row_figures(setup, report, samples, drift, reason, counts):
+    """Return a row's figures from an episode's real-time report and its storm's counts."""
     if counts:
-        counts['during'] = during(counts, report, result.samples, setup.sample_period)
+        counts['during'] = during(counts, report, samples, setup.sample_period)
     return {'report': report, 'watchdog': report['watchdog']['events'],
-            'watchdog_samples': watchdog_samples(report['watchdog'], result.samples),
-            'drift': max(result.peaks()['drift_m']), 'samples': result.samples,
-            'reason': result.reason, 'storm': counts or None}
+            'watchdog_samples': watchdog_samples(report['watchdog'], samples),
+            'drift': drift, 'samples': samples, 'reason': reason, 'storm': counts}
 
 
 START_UP = 10.0
@@ -143,13 +147,8 @@ def episode_processes(setup, storm=None, rate=200.0):
                 process.kill()
                 process.wait()
             stop_processes(processes)
-    report = summary['realtime']
-    if counts:
-        counts['during'] = during(counts, report, summary['samples'], setup.sample_period)
-    return {'report': report, 'watchdog': report['watchdog']['events'],
-            'watchdog_samples': watchdog_samples(report['watchdog'], summary['samples']),
-            'drift': max(summary['drift_m']), 'samples': summary['samples'],
-            'reason': summary['reason'], 'storm': counts}
+    return row_figures(setup, summary['realtime'], summary['samples'], max(summary['drift_m']),
+                       summary['reason'], counts)
 
 
 def main():

@@ -41,6 +41,7 @@ from ..core.discretization import discretize
 from ..core.errors import DelayLqrError
 from ..core.lqr import Design, design_gain
 from ..core.sensors import Sensors
+from .varying import ADAPTIVE
 
 STUDY_METHODS = ('augmented', 'none', 'latency', 'adaptive', 'augmented-lqg')
 DEFAULT_METHODS = ('augmented', 'none', 'latency')
@@ -148,7 +149,7 @@ def case_feedback(name, building, floor_noise_rms, ground_noise_rms, seed):
     core.batch_estimator.SensorFeedback or None
     """
     noisy = floor_noise_rms > 0 or ground_noise_rms > 0
-    if name not in FILTERED_METHODS and not (name == 'adaptive' and noisy):
+    if name not in FILTERED_METHODS and not (name == ADAPTIVE and noisy):
         return None
     sensors = Sensors(building, floor_rms=floor_noise_rms, ground_rms=ground_noise_rms)
     return SensorFeedback(sensors, seed)
