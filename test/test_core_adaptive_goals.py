@@ -137,11 +137,12 @@ def test_docs_quote_the_noise_seeds_of_the_long_delay():
     bench = bench_adaptive()
     row = bench.seed_spread_row(0.2031, 0.200, 0.3, 8.0)
     assert row in (ROOT / 'docs' / 'adaptive.md').read_text(encoding='utf-8')
-    # '0.78-1.51 s' after the onset over the seeds: the goal (under 1 s) for seven of the eight
-    # (docs: not in every seed), and from then on within T/4.
+    # '0.76-0.97 s' after the onset over the seeds: the goal (under 1 s) in every seed, and
+    # from then on within T/4.  (1.51 s in seed 5 while the bank's band could not move up
+    # past a whole period: test_core_delay_bank's band tests.)
     cells = [c.strip() for c in row.strip('|').split('|')]
-    earliest, latest = (float(x) for x in cells[5].split(' - '))
-    assert earliest < 1.0 < latest and float(cells[6]) < 0.25
+    latest = float(cells[5].split(' - ')[1])
+    assert latest < 1.0 and float(cells[6]) < 0.25
 
 
 def test_docs_quote_the_fast_drift_the_law_follows():

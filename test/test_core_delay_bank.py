@@ -6,10 +6,13 @@ S); the bank's standard error against the Cramer-Rao bound of
 :mod:`delay_lqr_ros.core.delay_information`; the estimate at two noise levels on El Centro.
 """
 
+import math
+
 import numpy as np
 import pytest
 
 from delay_lqr_ros.core.delay_bank import PredictorBank, UNKNOWN_STATE
+from delay_lqr_ros.core.delay_bank_search import BankSearch
 from delay_lqr_ros.core.delay_estimation import DelayEstimator
 from delay_lqr_ros.core.delay_information import delay_bound, delay_sensitivity
 from delay_lqr_ros.core.discretization import decompose_delay, discretize, SampleIntegrator
@@ -146,3 +149,42 @@ def test_at_that_noise_a_long_delay_needs_the_bank():
     alone = DelayEstimator(BUILDING, T, initial, 0.3, accel_noise=DEFAULT_ACCEL_RMS,
                            memory=0.0)
     assert np.all(feed(alone, result, noise, ground_noise) == initial)
+
+
+def confident_search(minimum_step, curvature):
+    """Return a BankSearch around 0.2 s, and a window's answer without confidence.
+
+    The bank's costs are a parabola in the grid step, lowest at ``minimum_step``, of 1,000
+    degrees of freedom.
+    """
+    search = BankSearch(BUILDING, T, 10, 1500, 0.2, DEFAULT_ACCEL_RMS, DEFAULT_ACCEL_RMS, 1.0)
+    bank = search.bank
+    bank.dof = 1000.0
+    bank.costs = bank.dof + curvature * (bank.steps - minimum_step) ** 2.0
+    window = (0.2, 0.0, 1.0, bank.dof, math.inf, True)   # a window without confidence
+    return search, window
+
+
+@pytest.mark.parametrize('minimum_step', [896, 1095])
+def test_a_confident_minimum_in_an_end_period_of_the_band_moves_the_band(minimum_step):
+    # The band around 0.2 s holds the whole periods l = 90..110, grid steps 891..1100 (T/10
+    # each).  Steps 896 and 1095 lie inside the band's first and last periods, a few steps
+    # from its ends: the bank's answer is bracketed there, but the cost may fall further in
+    # the period beyond, so the band moves to centre on it.  (Before, only a minimum at the
+    # band's last candidate moved it, and a band ending at a whole period never moved up.)
+    search, window = confident_search(minimum_step, 4.0)
+    assert (search.bank.steps[0], search.bank.steps[-1]) == (891, 1100)
+    answer = search.combined(window, 0.5)
+    assert answer[1] >= 0.5 and answer[0] == pytest.approx(minimum_step * T / 10, abs=1e-12)
+    l = decompose_delay(answer[0], T)[0]
+    assert search.bank.steps[0] == (l - 11) * 10 + 1 and search.bank.steps[-1] == (l + 10) * 10
+    assert search.bank.dof == 0.0                      # restarted: costs from zero
+
+
+@pytest.mark.parametrize('minimum_step, curvature', [(896, 0.001), (1095, 0.001), (1005, 4.0)])
+def test_the_band_stays_for_a_minimum_without_confidence_or_inside_it(minimum_step, curvature):
+    search, window = confident_search(minimum_step, curvature)
+    answer = search.combined(window, 0.5)
+    assert (answer[1] < 0.5) == (curvature < 1)
+    assert (search.bank.steps[0], search.bank.steps[-1]) == (891, 1100)
+    assert search.bank.dof == 1000.0

@@ -1,8 +1,8 @@
 """The delay estimator's bank of predictors in use: what it takes, when it restarts, its answer.
 
 :class:`.delay_estimation.DelayEstimator` runs a sliding window and, with a ``memory``, this
-:class:`BankSearch` over a :class:`.delay_bank.PredictorBank` of the candidates within
-:data:`BANK_SPAN` periods of its centre (docs/adaptive.md, item 7).
+:class:`BankSearch` over a :class:`.delay_bank.PredictorBank` of the candidates of the whole
+periods within :data:`BANK_SPAN` of its centre's (docs/adaptive.md, item 7).
 """
 
 import math
@@ -11,6 +11,7 @@ import numpy as np
 
 from .delay_bank import PredictorBank
 from .delay_cost_minimum import CostMinimum
+from .discretization import decompose_delay
 
 
 BANK_SPAN = 10
@@ -87,7 +88,9 @@ class BankSearch:
         or where the window, confident on its own (``min_confidence``), lies more than
         ``RESTART_DISTANCE`` standard errors of the difference from the bank's minimum (a
         window without confidence has no minimum to compare: its cost is flat, or has
-        several); and around its own minimum where that is at the edge of its band.
+        several); and around its own minimum where that is confident (``min_confidence``) and
+        in the first or last whole period of its band: the cost may fall further beyond.
+        Without that confidence the bank stays where it is, as the estimate does.
         """
         bank = self.bank
         if bank.dof == 0:
@@ -97,14 +100,28 @@ class BankSearch:
         if answer[2] < 0.5 or (window[1] >= min_confidence and distance > RESTART_DISTANCE):
             self._place(window[0])
             return window
-        if not answer[5]:
+        if answer[1] >= min_confidence and self._at_edge(answer[0]):
             self._place(answer[0])
         return answer if answer[4] <= window[4] else window
 
     def _band(self, centre):
-        """Return the grid steps within :data:`BANK_SPAN` periods of grid step ``centre``."""
-        reach = BANK_SPAN * self._M
-        return np.arange(max(centre - reach, 0), min(centre + reach, self._top) + 1)
+        """Return the grid steps of the whole periods within :data:`BANK_SPAN` of ``centre``'s.
+
+        Whole periods (branches), so that a minimum in an end period is seen (:meth:`_at_edge`).
+        """
+        period = -(-centre // self._M)   # l of grid step centre: lT - T < centre h <= lT
+        low = max((period - BANK_SPAN - 1) * self._M + 1, 0)
+        return np.arange(low, min((period + BANK_SPAN) * self._M, self._top) + 1)
+
+    def _at_edge(self, delay):
+        """Return True if ``delay`` [s] is in the band's first or last whole period.
+
+        Unless the range ends there: the cost may fall further in the periods not searched.
+        """
+        steps, ls = self.bank.steps, self.bank.ls
+        period = decompose_delay(delay, self._T)[0]
+        return ((period <= ls[0] and steps[0] > 0)
+                or (period >= ls[-1] and steps[-1] < self._top))
 
     def _place(self, delay):
         """Restart the bank on the band around ``delay`` [s], from its state nearest it."""
