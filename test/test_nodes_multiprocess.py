@@ -268,14 +268,19 @@ def test_any_start_order_with_gaps_runs_the_same_episode(tmp_path, subprocess_en
             dict.fromkeys(NODES, 0)), report
         summary = json.loads((out / SUMMARY_FILE).read_text())
         assert summary['samples'] == 100 and summary['reason'] == 'completed', report
-        summaries.append(summary)
-    assert all(summary == summaries[0] for summary in summaries)
+        summaries.append((summary, f'order {order}, gaps {gaps}'))
+    first, started = summaries[0]
+    differences = [f'trial {trial} ({how}) against trial 0 ({started}): ' + ', '.join(
+        f'{key}: {summary.get(key)!r} != {first.get(key)!r}'
+        for key in sorted(set(summary) | set(first)) if summary.get(key) != first.get(key))
+        for trial, (summary, how) in enumerate(summaries) if summary != first]
+    assert not differences, '\n'.join(differences)
     # ... and the same episode is the core simulation's, not only one common to every order.
     setup = load_setup()
     design = design_gain(setup.building, setup.sample_period, setup.Q, setup.R, DELAY)
     core = simulate(setup.building, setup.sample_period,
                     episode_ground(setup.record, setup.pga_g, 0.2, setup.sample_period),
                     design, DELAY).peaks()
-    np.testing.assert_allclose(summaries[0]['drift_m'], core['drift_m'], rtol=1e-9)
-    np.testing.assert_allclose(summaries[0]['accel_m_s2'], core['accel_m_s2'], rtol=1e-9)
-    assert summaries[0]['force_N'] == pytest.approx(core['force_N'], rel=1e-9)
+    np.testing.assert_allclose(first['drift_m'], core['drift_m'], rtol=1e-9)
+    np.testing.assert_allclose(first['accel_m_s2'], core['accel_m_s2'], rtol=1e-9)
+    assert first['force_N'] == pytest.approx(core['force_N'], rel=1e-9)
