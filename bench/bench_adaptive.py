@@ -7,13 +7,14 @@ several noise seeds at 0.0294 m/s^2; at the benchmark's level, 0.17 m/s^2), the 
 bound of the delay beside the estimator's standard error, a step that breaks a fixed design and
 a ramp it cannot follow (each also with the estimator reading noisy accelerations), a drift
 too fast for the estimator (at 20 ms/s), the adaptive law under a matched constant delay, and
-the estimator's cost per sample (wall time; the only number here that depends on the
-machine).
+the estimator's cost per sample (wall and CPU time, on one BLAS thread and on OpenBLAS's
+default threads; the only numbers here that depend on the machine).
 
     PYTHONPATH=. python bench/bench_adaptive.py [--duration S]
 """
 
 import argparse
+import contextlib
 import inspect
 import time
 
@@ -21,6 +22,7 @@ import numpy as np
 
 from delay_lqr_ros.core.adaptive import adaptive_law
 from delay_lqr_ros.core.adaptive_simulation import simulate_delay_profile
+from delay_lqr_ros.core.blas import blas_single_threaded
 from delay_lqr_ros.core.config import load_setup
 from delay_lqr_ros.core.delay_estimation import DelayEstimator
 from delay_lqr_ros.core.delay_information import delay_bound, delay_sensitivity
@@ -82,28 +84,32 @@ def noisy_readings(result, noise, seed=NOISE_SEED):
 
 
 def estimation_errors(true, initial, largest, duration, noise=0.0, memory=MEMORY,
-                      seed=NOISE_SEED):
+                      seed=NOISE_SEED, one_thread=True):
     """Return the estimator's errors [s] and standard errors [s] at kT, and its time per sample.
 
     ``noise`` [m/s^2] is the rms of white noise on every accelerometer (and the estimator's
     ``accel_noise``; 0 leaves the default and no noise), drawn from ``seed``; ``memory`` [s]
-    is the estimator's.
+    is the estimator's.  The time per sample is (wall, process CPU) [s], the estimator run on
+    one BLAS thread as the controller's estimator process runs it, or with ``one_thread``
+    False on OpenBLAS's default threads.
     """
     result = simulate(BUILDING, T, ground(duration), design(true), true)
     accel, measured_ground = noisy_readings(result, noise, seed)
     options = {'accel_noise': noise} if noise else {}
     estimator = DelayEstimator(BUILDING, T, initial, largest, memory=memory, **options)
     estimates, errors = np.empty(len(result.time)), np.empty(len(result.time))
-    start = time.perf_counter()
-    for k in range(len(result.time)):
-        estimate = estimator.update(result.command[k], accel[k], measured_ground[k])
-        estimates[k], errors[k] = estimate.delay, estimate.std_error
-    per_sample = (time.perf_counter() - start) / len(result.time)
+    start, cpu = time.perf_counter(), time.process_time()
+    with blas_single_threaded() if one_thread else contextlib.nullcontext():
+        for k in range(len(result.time)):
+            estimate = estimator.update(result.command[k], accel[k], measured_ground[k])
+            estimates[k], errors[k] = estimate.delay, estimate.std_error
+    per_sample = ((time.perf_counter() - start) / len(result.time),
+                  (time.process_time() - cpu) / len(result.time))
     return np.abs(estimates - true), errors, per_sample
 
 
 def accuracy_row(true, initial, largest, duration, noise=0.0, memory=MEMORY):
-    """Return the estimator's accuracy at a constant delay, and its wall time per sample [s].
+    """Return the estimator's accuracy at a constant delay, and its time per sample [s].
 
     See :func:`estimation_errors`; a row with noise names it and the memory, and ends with
     the time the error stays within T/4 from.
@@ -311,7 +317,7 @@ def main(argv=None):
     times = []
     for case in ACCURACY_CASES:
         row, per_sample = accuracy_row(*case, d)
-        times.append((case[0], case[2], per_sample))
+        times.append(per_sample)
         print(row)
     print('\nEstimator accuracy with white accelerometer noise (seeded)\n')
     print('| noise rms [m/s^2] | memory [s] | true delay [s] | initial estimate [s] | '
@@ -366,11 +372,15 @@ def main(argv=None):
     print('|---|---|---|---|---|')
     for delay in (0.02, 0.2):
         print(matched_row(delay, d))
-    print('\nEstimator wall time per sample (this machine)\n')
-    print('| true delay [s] | largest delay searched [s] | mean per sample [us] |')
-    print('|---|---|---|')
-    for true, largest, per_sample in times:
-        print(f'| {true:.4f} | {largest:.2f} | {per_sample * 1e6:.0f} |')
+    print("\nEstimator time per sample (this machine): one BLAS thread, as the controller's "
+          "estimator process runs it, and OpenBLAS's default threads\n")
+    print('| true delay [s] | largest delay searched [s] | one thread: wall [us] | CPU [us] | '
+          'default threads: wall [us] | CPU [us] |')
+    print('|---|---|---|---|---|---|')
+    for (true, initial, largest), (wall, cpu) in zip(ACCURACY_CASES, times):
+        threaded = estimation_errors(true, initial, largest, d, one_thread=False)[2]
+        print(f'| {true:.4f} | {largest:.2f} | {wall * 1e6:.0f} | {cpu * 1e6:.0f} | '
+              f'{threaded[0] * 1e6:.0f} | {threaded[1] * 1e6:.0f} |')
 
 
 if __name__ == '__main__':

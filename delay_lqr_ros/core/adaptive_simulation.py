@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .adaptive import AdaptiveLaw
+from .blas import blas_single_threaded
 from .controller import DelayCompensatedLaw
 from .delay_profile import DelayProfile
 from .discretization import SampleIntegrator, seconds_to_ns
@@ -105,29 +106,34 @@ def simulate_delay_profile(building: ShearBuilding, sample_period: float, ground
     delays, designed = np.zeros(n_samples), np.zeros(n_samples)
     estimates, confidences = np.full(n_samples, np.nan), np.full(n_samples, np.nan)
     release, diverged_at = None, None
-    for k in range(n_samples):
-        if is_diverged(z):
-            diverged_at = k
-            break
-        states[k] = z
-        commands[k] = law.command(z)
-        designed[k] = law.design.delay
-        start = k * period_ns
-        delays[k] = profile.at(k * sample_period)
-        release = max(start + seconds_to_ns(delays[k]), release or 0)
-        forces.push(release, saturate(commands[k], force_limit))
-        segments = forces.segments(start, start + period_ns)
-        applied[k] = segments[0][1]
-        out = integrator.advance(z, ground[k], ground[k + 1], segments)
-        z, accel[k] = out[:2 * n_stories], out[2 * n_stories:]
-        if adaptive is not None:
-            read_accel, read_ground = accel[k], ground[k]
-            if noise is not None:
-                drawn = noise.draw()
-                read_accel, read_ground = read_accel + drawn[:n_stories], read_ground + drawn[-1]
-            estimate = adaptive.observe(read_accel, read_ground,
-                                        applied[k] if load_cell else None)
-            estimates[k], confidences[k] = estimate.delay, estimate.confidence
+    # One BLAS thread, as the controller's estimator process runs: the estimator's products
+    # (a window's candidates x readings) are too small for OpenBLAS's threads, which took
+    # a second core and gave no time back (bench/bench_adaptive.py's cost table).
+    with blas_single_threaded():
+        for k in range(n_samples):
+            if is_diverged(z):
+                diverged_at = k
+                break
+            states[k] = z
+            commands[k] = law.command(z)
+            designed[k] = law.design.delay
+            start = k * period_ns
+            delays[k] = profile.at(k * sample_period)
+            release = max(start + seconds_to_ns(delays[k]), release or 0)
+            forces.push(release, saturate(commands[k], force_limit))
+            segments = forces.segments(start, start + period_ns)
+            applied[k] = segments[0][1]
+            out = integrator.advance(z, ground[k], ground[k + 1], segments)
+            z, accel[k] = out[:2 * n_stories], out[2 * n_stories:]
+            if adaptive is not None:
+                read_accel, read_ground = accel[k], ground[k]
+                if noise is not None:
+                    drawn = noise.draw()
+                    read_accel = read_accel + drawn[:n_stories]
+                    read_ground = read_ground + drawn[-1]
+                estimate = adaptive.observe(read_accel, read_ground,
+                                            applied[k] if load_cell else None)
+                estimates[k], confidences[k] = estimate.delay, estimate.confidence
 
     end = n_samples if diverged_at is None else diverged_at
     rho = spectral_radius(building, sample_period, law.design,
