@@ -310,3 +310,53 @@ def test_the_sensor_topics_carry_the_truth_plus_seeded_noise_the_truth_topics_no
                                draws[:, :3], rtol=0, atol=1e-12)
     np.testing.assert_array_equal(got['sensors/ground_acceleration'][1][:, 0],
                                   result.ground + draws[:, 3])
+
+
+class LateSensorListener(Node):
+    """Subscribes to sensors/floor_acceleration once the state of sample ``at`` arrived."""
+
+    def __init__(self, episode, at):
+        super().__init__('late_sensor_listener', **episode.node_options)
+        self.got, self._at, self._subscribed = [], at, False
+        self.create_subscription(JointState, 'state', self._on_state, 1000)
+
+    def _on_state(self, msg):
+        stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        if not self._subscribed and stamp >= self._at:
+            self._subscribed = True
+            self.create_subscription(JointState, 'sensors/floor_acceleration',
+                                     lambda m: self.got.append(read_floor_acceleration(m, 3)),
+                                     1000)
+
+
+def test_a_sensor_topic_no_one_reads_is_not_published_and_its_noise_goes_on(setup):
+    """A sensors/ topic without a subscription is not computed: it would reach no one.
+
+    A subscriber that joins mid-episode reads the seed's noise of the samples from then on.
+    """
+    # 500 samples, the listener subscribing at the 100th: the rest leaves time for matching.
+    setup = setup.with_changes(duration=1.0, design_delay=0.16, delay=0.16)
+    rms = np.array([0.01, 0.02, 0.03, 0.05])   # floors 1-3, then the ground
+    overrides = {'plant': {'floor_accel_rms': rms[:3].tolist(), 'ground_accel_rms': rms[3],
+                           'sensor_seed': 3}}
+    period_ns = seconds_to_ns(setup.sample_period)
+    with Episode(setup, overrides=overrides) as episode:
+        published = {'accel': 0, 'ground': 0}
+        for name in published:
+            publisher = getattr(episode.plant._outputs, f'sensor_{name}')
+            publisher.publish = (lambda msg, name=name, publish=publisher.publish:
+                                 published.__setitem__(name, published[name] + 1)
+                                 or publish(msg))
+        listener = episode.add_node(LateSensorListener(episode, at=100 * period_ns))
+        result = episode.run()
+        episode.spin_until(lambda: listener.got and listener.got[-1][0] == 499 * period_ns,
+                           5.0)
+    assert result.samples == 500
+    assert published['ground'] == 0          # never subscribed
+    stamps = np.array([stamp for stamp, _ in listener.got])
+    first = stamps[0] // period_ns
+    assert 100 < first < 500 and published['accel'] == 500 - first
+    assert stamps.tolist() == [k * period_ns for k in range(first, 500)]
+    draws = np.random.Generator(np.random.PCG64(3)).standard_normal((500, 4)) * rms
+    np.testing.assert_allclose(np.array([x for _, x in listener.got]) - result.accel[first:],
+                               draws[first:, :3], rtol=0, atol=1e-12)

@@ -23,15 +23,12 @@ from .estimator import DelayAwareEstimator
 from .force_schedule import delay_ns, delay_window
 from .output_stability import (output_feedback_closed_loop_matrix,
                                output_feedback_spectral_radius)
-from .sensors import check_seed, SensorNoise, Sensors
+from .sensors import check_seed, NOISE_BLOCK, SensorNoise, Sensors
 from .simulation import is_diverged
 from .stability import spectral_radius
 
 FILTERED_CHUNK = 512
 """Filtered cases run together at most (their command histories are kept whole)."""
-
-NOISE_BLOCK = 256
-"""Samples of noise drawn at once per case."""
 
 
 @dataclass(frozen=True)

@@ -152,6 +152,10 @@ class Sensors:
         return ', '.join(parts)
 
 
+NOISE_BLOCK = 256
+"""Samples of noise drawn at once (:meth:`SensorNoise.draws`) where a loop takes them."""
+
+
 def check_seed(seed) -> int:
     """Return ``seed`` as an int after checking it is a whole number >= 0 (``sensor_seed``)."""
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:

@@ -30,7 +30,7 @@ from ..transport.messages import read_force
 from ..transport.wire import floor_acceleration_format, force_format, ground_format, state_format
 from ...core.capacity import clip_force
 from ...core.discretization import SampleIntegrator
-from ...core.sensors import SensorNoise
+from ...core.sensors import NOISE_BLOCK, SensorNoise
 from ...core.simulation import is_diverged, saturate
 
 
@@ -88,6 +88,7 @@ class Stepper:
         self._ground = config.ground.tolist()  # Python floats: cheaper per sample
         self._sensor_c, self._sensor_d = config.sensors.output()
         self._noise = SensorNoise(config.sensors, config.sensor_seed)
+        self._noise_rows = self._noise_draws()
         self.samples = len(config.ground) - 1
         """Samples N of the episode."""
         self.k = 0
@@ -157,13 +158,26 @@ class Stepper:
         return segments
 
     def _publish_sensors(self, time_ns, acting):
-        """Publish the accelerometers of sample k (``acting``: the force acting at kT+)."""
-        drawn = self._noise.draw()
+        """Publish the accelerometers of sample k (``acting``: the force acting at kT+).
+
+        The sample's noise is drawn whether or not anyone listens (the sequence stays the
+        seed's); a topic no subscription has matched is not computed or published: no one
+        would receive it (the topics keep no history).
+        """
+        drawn = next(self._noise_rows)
         floors = self._sensor_c.shape[0]
-        accel = self._sensor_c @ self._z + self._sensor_d @ acting + drawn[:floors]
-        self._outputs.sensor_accel.publish(self._accel_wire.encode(time_ns, accel))
-        self._outputs.sensor_ground.publish(
-            self._ground_wire.encode(time_ns, (self._ground[self.k] + drawn[floors],)))
+        outputs = self._outputs
+        if outputs.sensor_accel.get_subscription_count():
+            accel = self._sensor_c @ self._z + self._sensor_d @ acting + drawn[:floors]
+            outputs.sensor_accel.publish(self._accel_wire.encode(time_ns, accel))
+        if outputs.sensor_ground.get_subscription_count():
+            outputs.sensor_ground.publish(
+                self._ground_wire.encode(time_ns, (self._ground[self.k] + drawn[floors],)))
+
+    def _noise_draws(self):
+        """Yield the sensors' noise sample by sample, drawn :data:`NOISE_BLOCK` at a time."""
+        while True:
+            yield from self._noise.draws(NOISE_BLOCK)
 
     def _next_sample(self):
         """Go on to sample k + 1 (Z(k+1) is in); return False if the episode ended there."""
