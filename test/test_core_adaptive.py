@@ -89,6 +89,34 @@ def test_the_dwell_bounds_the_switch_rate():
     assert len(asked) <= len(levels) * T / dwell + 1
 
 
+def test_with_samples_missing_the_dwell_is_time_and_a_switch_carries_its_sample():
+    # A worker's answers as a real-time node reviews them: every third sample lost, so the
+    # estimates come for samples 0, 1, 3, 4, 6, ... and the states at every sample.  Before,
+    # the dwell counted estimates (0.01 s took 7-8 samples here, not 5) and the switch was
+    # labelled with the count of estimates (the bench's switch times then came before the
+    # step they followed).
+    old, new = designer(0.02), designer(0.05)
+    law = AdaptiveLaw(old, N_STATES, N_ACTUATORS, None,
+                      RedesignSettings(0.06, dwell=0.01, blend=0.0), T)
+    deviation_from = 30
+    z = np.zeros(N_STATES)
+    for k in range(60):
+        law.boundary(z, k)
+        law.law.command(z)
+        if k % 3 == 2:
+            continue                    # lost: no estimate for it
+        delay = 0.05 if k >= deviation_from else 0.02
+        law.review(DelayEstimate(delay, 1.0, True, 0.0), k)
+        if law.requested is not None:
+            asked = k
+            law.offer(new)
+    # The deviation began at sample 30; 0.01 s = 5 samples later, at sample 34, it is asked
+    # for (sample 32 was lost, counted all the same); the switch comes at the next state.
+    assert asked == deviation_from + 4
+    [switch] = law.switches
+    assert switch.sample == asked + 1 and switch.new_delay == pytest.approx(0.05)
+
+
 def test_switch_at_a_sample_boundary_with_the_commanded_history():
     old, new = designer(0.02), designer(0.05)
     delays = [0.02] * 5 + [0.05] * 100

@@ -129,7 +129,8 @@ class RedesignPolicy:
             self._since = None
             return None
         self._estimates.append(estimate)
-        if len(self._estimates) < max(round(s.dwell / self.sample_period), 1):
+        # The dwell is time: samples without an estimate (lost, left out) count as well.
+        if sample - self._since + 1 < max(round(s.dwell / self.sample_period), 1):
             return None
         target = float(np.mean(self._estimates))
         self._since = None
@@ -241,12 +242,15 @@ class AdaptiveLaw:
         self._last_command = self.law.command(z)
         return self._last_command
 
-    def boundary(self, z) -> None:
+    def boundary(self, z, sample: int | None = None) -> None:
         """Take a waiting design, or the blend's next step, at the sample boundary of Z(k).
 
         :meth:`command` calls it; a caller that computes the command with :attr:`law` itself
-        (e.g. with a lower force cap) calls it first.
+        (e.g. with a lower force cap) calls it first, with ``sample`` k where samples can go
+        missing (see :meth:`review`).
         """
+        if sample is not None:
+            self.sample = max(self.sample, int(sample))
         if self._pending is not None:
             self._switch(z, self._pending)
             self._pending = None
@@ -261,15 +265,19 @@ class AdaptiveLaw:
         """
         return self.review(self.estimator.update(self._last_command, accel, ground, force))
 
-    def review(self, estimate: DelayEstimate) -> DelayEstimate:
+    def review(self, estimate: DelayEstimate, sample: int | None = None) -> DelayEstimate:
         """Take one sample's estimate, made here or elsewhere (a worker); return it.
 
         The policy part of :meth:`observe`: a law whose estimator runs in another process
-        (``estimator=None``) is handed each sample's estimate here, in sample order.
+        (``estimator=None``) is handed each sample's estimate here, in sample order, with
+        ``sample`` k (samples from the law's first, the default the one after the last)
+        where samples can go missing (a real-time node's lost samples, or those its worker
+        left out): then the dwell is time, and the switches and refusals carry the sample
+        they came at, not a count of the estimates.
         """
         self._estimate = estimate
-        sample = self.sample
-        self.sample += 1
+        sample = self.sample if sample is None else int(sample)
+        self.sample = max(self.sample, sample + 1)
         if self._pending is not None or self.requested is not None or self._blend is not None:
             return estimate
         target = self.policy.update(sample, estimate.delay, self._design.delay)

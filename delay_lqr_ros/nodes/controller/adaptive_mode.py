@@ -100,6 +100,7 @@ class AdaptiveMode(DesignSwitching):
         self._gap = collections.deque(maxlen=KEEP_SAMPLES)  # samples since the last one sent
         self._gap_lost = False   # True if older samples of the gap were let go
         self._joined = None   # True if the first state was not at rest
+        self._first = None    # stamp // T of the first state: the law's sample 0
         self._asked = None
         self._estimator_error = ''
         self._load_cell = config.adaptive.load_cell
@@ -156,6 +157,7 @@ class AdaptiveMode(DesignSwitching):
             return
         if self._joined is None:
             self._joined = bool(np.any(z))
+            self._first = stamp // self._step
         wait = self._wait
         while worker.outstanding and not worker.failure:
             for answer in worker.answers(wait):
@@ -163,7 +165,7 @@ class AdaptiveMode(DesignSwitching):
             if not wait:
                 break
         switches = len(adaptive.switches)
-        adaptive.boundary(z)
+        adaptive.boundary(z, stamp // self._step - self._first)
         if len(adaptive.switches) > switches:
             switch = adaptive.switches[-1]
             self.get_logger().info(
@@ -234,7 +236,7 @@ class AdaptiveMode(DesignSwitching):
             if error:
                 self._estimator_error = error
             refused = len(adaptive.refusals)
-            adaptive.review(estimate)
+            adaptive.review(estimate, k - self._first)   # lost samples counted: the dwell is time
             self._publish_estimate(k, estimate)
             if len(adaptive.refusals) > refused:
                 self._warn_refusal()
