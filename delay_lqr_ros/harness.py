@@ -137,6 +137,9 @@ class Episode:
     log_level : str, optional
         Lowest severity the nodes log ('debug', 'info', 'warn', 'error', 'fatal');
         default rcutils' (info).
+    remap : dict, optional
+        Node name -> {topic: topic} remappings of that node, e.g. ``{'controller':
+        {'floor_acceleration': 'sensors/floor_acceleration'}}`` (as ``-r`` in ``--ros-args``).
 
     Attributes
     ----------
@@ -154,7 +157,8 @@ class Episode:
     def __init__(self, setup: Setup, *, control: bool = True, method: str = 'predictor',
                  executor: str | None = None, namespace: str | None = None,
                  output_dir: str = '', use_sim_time: bool = True, mode: str = LOCKSTEP,
-                 overrides: dict | None = None, log_level: str | None = None):
+                 overrides: dict | None = None, log_level: str | None = None,
+                 remap: dict | None = None):
         self.setup = setup
         if namespace is None:
             namespace = f'/delay_lqr_{os.getpid()}_{next(_episodes)}'
@@ -179,14 +183,19 @@ class Episode:
             self.node_options = options = {
                 'context': self.context, 'namespace': namespace,
                 'cli_args': ['--ros-args', '-r', '/clock:=clock']}
-            self.recorder = self.add_node(RecorderNode(
-                parameter_overrides=parameters['recorder'], **options))
-            self.delay = self.add_node(DelayNode(
-                parameter_overrides=parameters['delay'], **options))
-            self.controller = self.add_node(ControllerNode(
-                parameter_overrides=parameters['controller'], **options))
-            self.plant = self.add_node(PlantNode(
-                parameter_overrides=parameters['plant'], **options))
+            unknown = set(remap or {}) - set(parameters)
+            if unknown:
+                raise ValueError(f'remap: no node {sorted(unknown)} (nodes: {sorted(parameters)})')
+
+            def made(kind, name):
+                rules = [arg for old, new in (remap or {}).get(name, {}).items()
+                         for arg in ('-r', f'{old}:={new}')]
+                return self.add_node(kind(parameter_overrides=parameters[name], **{
+                    **options, 'cli_args': options['cli_args'] + rules}))
+            self.recorder = made(RecorderNode, 'recorder')
+            self.delay = made(DelayNode, 'delay')
+            self.controller = made(ControllerNode, 'controller')
+            self.plant = made(PlantNode, 'plant')
         except BaseException:
             self.close()
             raise

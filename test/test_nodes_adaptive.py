@@ -33,7 +33,9 @@ from delay_lqr_ros.core.delay_estimation import DelayEstimator  # noqa: E402
 from delay_lqr_ros.core.delay_history import COLUMNS as DELAY_COLUMNS  # noqa: E402
 from delay_lqr_ros.core.delay_profile import DelayProfile  # noqa: E402
 from delay_lqr_ros.core.discretization import seconds_to_ns  # noqa: E402
+from delay_lqr_ros.core.estimator import DEFAULT_ACCEL_RMS  # noqa: E402
 from delay_lqr_ros.core.ground_motion import episode_ground  # noqa: E402
+from delay_lqr_ros.core.sensors import SensorNoise, Sensors  # noqa: E402
 from delay_lqr_ros.core.simulation import simulate  # noqa: E402
 from delay_lqr_ros.core.stability import spectral_radius  # noqa: E402
 from delay_lqr_ros.core.lqr import design_gain  # noqa: E402
@@ -174,6 +176,54 @@ def test_the_fixed_design_goes_unstable_after_the_same_step(step_setup, adaptive
     assert np.max(np.abs(adaptive.command)) < 0.2 * DEFAULT_MAX_FORCE
     assert np.max(np.abs(result.drift[last_second])) > 2 * np.max(
         np.abs(adaptive.drift[last_second]))
+
+
+SENSED = {'floor_acceleration': 'sensors/floor_acceleration',
+          'ground_acceleration': 'sensors/ground_acceleration'}
+"""The adaptive controller's remapping onto the plant's noisy accelerometers."""
+
+
+def test_on_noisy_accelerometers_the_adaptive_nodes_follow_the_step_as_the_core(step_setup):
+    """The estimator on the plant's noisy accelerometers: the core's run with the same noise.
+
+    The controller is remapped onto the sensors/ topics, 0.0294 m/s^2 on every accelerometer,
+    the ground's too.  The core's run with the same seeded noise
+    (``simulate_delay_profile(noise=...)``) switches at the same sample, once, to within T/4
+    of the stepped delay, and commands the same forces.
+    """
+    s, rms, seed = step_setup, DEFAULT_ACCEL_RMS, 5
+    overrides = {'plant': {'floor_accel_rms': [rms], 'ground_accel_rms': rms,
+                           'sensor_seed': seed},
+                 'controller': {**ADAPTIVE, 'adaptive_accel_noise': rms}, 'delay': STEP}
+    with Episode(s, overrides=overrides, remap={'controller': SENSED},
+                 log_level='warn') as episode:
+        result = episode.run(timeout=600)
+        law = episode.controller.adaptive_law
+    ground = episode_ground(s.record, s.pga_g, s.duration, s.sample_period)
+    core_law = adaptive_law(s.building, s.sample_period, s.Q, s.R, DESIGN_DELAY, LARGEST,
+                            estimator={'accel_noise': rms}, max_force=DEFAULT_MAX_FORCE)
+    core = simulate_delay_profile(
+        s.building, s.sample_period, ground, core_law.design,
+        DelayProfile.step(DESIGN_DELAY, STEPPED, STEP_AT), core_law, load_cell=True,
+        noise=SensorNoise(Sensors(s.building, floor_rms=rms, ground_rms=rms), seed))
+    assert result.reason == 'completed' and result.samples == 2000
+    [switch] = law.switches
+    assert [(c.sample, c.old_delay) for c in core.switches] == [(switch.sample, DESIGN_DELAY)]
+    assert abs(switch.new_delay - STEPPED) < s.sample_period / 4
+    assert switch.new_delay == pytest.approx(core.switches[0].new_delay, abs=1e-9)
+    reference = core.result.command
+    np.testing.assert_allclose(result.command, reference, rtol=0,
+                               atol=1e-9 * np.max(np.abs(reference)))
+    # The noise reached the estimator: the noise-free run switches elsewhere, or to another
+    # delay.
+    exact = simulate_delay_profile(
+        s.building, s.sample_period, ground, core_law.design,
+        DelayProfile.step(DESIGN_DELAY, STEPPED, STEP_AT),
+        adaptive_law(s.building, s.sample_period, s.Q, s.R, DESIGN_DELAY, LARGEST,
+                     estimator={'accel_noise': rms}, max_force=DEFAULT_MAX_FORCE),
+        load_cell=True)
+    assert [(c.sample, c.new_delay) for c in exact.switches] != [
+        (switch.sample, switch.new_delay)]
 
 
 def bag_topics(out):
@@ -420,3 +470,8 @@ def test_the_ground_accelerometers_noise_reaches_the_estimator(ground_noise, exp
     config = check_adaptive(values, setup.building, setup.design_delay)
     assert config.estimator['ground_noise'] == expected
     DelayEstimator(setup.building, setup.sample_period, **config.estimator)
+
+
+def test_a_remapping_of_a_node_the_episode_has_not_is_refused(step_setup):
+    with pytest.raises(ValueError, match=r"remap: no node \['sensor'\]"):
+        Episode(step_setup, remap={'sensor': SENSED})
