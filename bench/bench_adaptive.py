@@ -269,22 +269,22 @@ DRIFTS = ((0.0125, 8.0), (0.02, 5.0))
 """(rate [s/s], episode [s]) of :func:`drift_row`: 0.2 -> 0.3 s over the episode."""
 
 
-def drift_row(rate, duration):
+def drift_row(rate, duration, noise=0.0):
     """Return the row of the adaptive law under a ramp from 0.2 s at ``rate`` [s/s].
 
     How often the estimator is confident (its default ``min_confidence``) from one second
     into strong motion on: the windows of a fast drift fit no constant delay, and the
-    estimate is held.
+    estimate is held.  ``noise`` as for :func:`adaptive_run`.
     """
     acceleration = ground(duration)
     profile = DelayProfile.ramp(0.2, 0.2 + rate * duration, 0.0, duration)
-    law = adaptive_law(BUILDING, T, SETUP.Q, SETUP.R, 0.2, 0.35)
-    run = simulate_delay_profile(BUILDING, T, acceleration, law.design, profile, law)
+    run = adaptive_run(acceleration, profile, 0.2, 0.35, noise)
     after = run.result.time >= strong_motion_onset(acceleration) + 1.0
     least = inspect.signature(DelayEstimator).parameters['min_confidence'].default
     confident = np.mean(run.confidence[after] >= least)
     lag = run.actual_delay[-1] - run.design_delay[-1]
-    return (f'| {rate * 1e3:g} | {duration:g} | {"yes" if run.result.stable else "no"} | '
+    return (f'| {noise:.4g} | {rate * 1e3:g} | {duration:g} | '
+            f'{"yes" if run.result.stable else "no"} | '
             f'{run.result.spectral_radius:.4f} | {len(run.switches)} | {100 * confident:.0f} % | '
             f'{np.median(run.confidence[after]):.3f} | {lag * 1e3:.1f} |')
 
@@ -361,11 +361,13 @@ def main(argv=None):
     print('|---|---|---|---|---|---|---|')
     print('\n'.join(ramp_rows(d, noises=PROFILE_NOISES)))
     print('\nDrifts from 0.2 s, designed for 0.2 s (the episode as given)\n')
-    print('| drift [ms/s] | episode [s] | stable | final spectral radius | switches | '
-          'confident from onset + 1 s | median confidence | design lag at the end [ms] |')
-    print('|---|---|---|---|---|---|---|---|')
-    for rate, duration in DRIFTS:
-        print(drift_row(rate, duration))
+    print('| noise rms [m/s^2] | drift [ms/s] | episode [s] | stable | final spectral radius | '
+          'switches | confident from onset + 1 s | median confidence | '
+          'design lag at the end [ms] |')
+    print('|---|---|---|---|---|---|---|---|---|')
+    for noise in PROFILE_NOISES:
+        for rate, duration in DRIFTS:
+            print(drift_row(rate, duration, noise))
     print('\nMatched constant delay: adaptive against fixed\n')
     print('| delay [s] | fixed peaks [cm] | adaptive peaks [cm] | largest difference | '
           'switches |')

@@ -147,8 +147,10 @@ def test_docs_quote_the_noise_seeds_of_the_long_delay():
 
 def test_docs_quote_the_fast_drift_the_law_follows():
     bench = bench_adaptive()
-    row = bench.drift_row(0.02, 5.0)
-    assert row in (ROOT / 'docs' / 'adaptive.md').read_text(encoding='utf-8')
-    # 'the law stays stable and ends 0.9 ms behind'.
-    cells = [c.strip() for c in row.strip('|').split('|')]
-    assert cells[2] == 'yes' and float(cells[3]) < 1 and float(cells[7]) < 1.0
+    page = (ROOT / 'docs' / 'adaptive.md').read_text(encoding='utf-8')
+    for noise, behind in ((0.0, 1.0), (bench.DEFAULT_ACCEL_RMS, 1.0)):
+        row = bench.drift_row(0.02, 5.0, noise)
+        assert row in page
+        # 'the law stays stable and ends 0.6 ms behind' (0.7 ms under noise).
+        cells = [c.strip() for c in row.strip('|').split('|')]
+        assert cells[3] == 'yes' and float(cells[4]) < 1 and float(cells[8]) < behind
