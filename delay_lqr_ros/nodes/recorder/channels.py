@@ -65,6 +65,9 @@ class LoopChannels:
         self._received = {channel: [] for channel in CHANNELS}
         """Messages of each channel received and not read yet (serialized)."""
         self._read = dict.fromkeys(CHANNELS, 0)
+        self._cap = FLOOD_HEADROOM
+        """The flood cap last computed: the cap only grows, so a count below it is admitted
+        without computing it again."""
         return inputs
 
     def _admitter(self, channel):
@@ -76,10 +79,13 @@ class LoopChannels:
             if not self._active:
                 self.guard.drop(topic, 'inactive', f'{topic}: the recorder is inactive')
                 return False
-            if read[channel] + len(received[channel]) >= self._flood_cap():
-                self.guard.drop(topic, 'flood', f'{topic}: more than {FLOOD_FACTOR} messages '
-                                f'per sample of the plant (cap {self._flood_cap()})')
-                return False
+            count = read[channel] + len(received[channel])
+            if count >= self._cap:
+                self._cap = self._flood_cap()
+                if count >= self._cap:
+                    self.guard.drop(topic, 'flood', f'{topic}: more than {FLOOD_FACTOR} '
+                                    f'messages per sample of the plant (cap {self._cap})')
+                    return False
             return True
         return admit
 
