@@ -19,6 +19,8 @@ from delay_lqr_ros.core.adaptive import (
 from delay_lqr_ros.core.adaptive_simulation import simulate_delay_profile
 from delay_lqr_ros.core.config import load_setup
 from delay_lqr_ros.core.delay_estimation import DelayEstimate
+from delay_lqr_ros.core.discretization import decompose_delay
+from delay_lqr_ros.core.estimator import DelayAwareEstimator
 from delay_lqr_ros.core.delay_profile import DelayProfile, DelayProfileError
 from delay_lqr_ros.core.ground_motion import episode_ground
 from delay_lqr_ros.core.lqr import design_gain, WeightError
@@ -359,3 +361,44 @@ def test_a_noisy_ground_sensor_told_moves_no_design(ground_rms, seed):
                                  law, noise=noise)
     assert run.switches == []
     assert np.nanmax(np.abs(run.estimate[round(1.0 / T):] - 0.020)) < T / 10
+
+
+def filtered_step(profile, adaptive=True, rms=0.0294, seed=3, duration=5.0):
+    """Run the paper's building under ``profile`` on acceleration feedback.
+
+    Every floor and the ground are read at ``rms``; the adaptive law (or the fixed 0.02 s
+    design) is fed the Kalman filter's estimate.
+    """
+    ground = episode_ground(SETUP.record, SETUP.pga_g, duration, T)
+    sensors = Sensors(BUILDING, floor_rms=rms, ground_rms=rms)
+    law = adaptive_law(BUILDING, T, SETUP.Q, SETUP.R, 0.02, 0.05,
+                       estimator={'accel_noise': rms})
+    kalman = DelayAwareEstimator(sensors, T, 0.02, max_l=law.law.max_l)
+    run = simulate_delay_profile(BUILDING, T, ground, law.design, profile,
+                                 law if adaptive else None, noise=SensorNoise(sensors, seed),
+                                 estimator=kalman)
+    return run, law, kalman, ground, sensors
+
+
+def test_on_acceleration_feedback_a_matched_adaptive_law_is_the_fixed_filtered_loop():
+    # The reference: simulate(feedback='acceleration') with the same sensors and seed.
+    run, law, _, ground, sensors = filtered_step(DelayProfile.constant(0.02), duration=3.0)
+    reference = simulate(BUILDING, T, ground, law.design, 0.02, feedback='acceleration',
+                         sensors=sensors, sensor_seed=3)
+    assert law.switches == []
+    np.testing.assert_allclose(run.result.command, reference.command, rtol=0,
+                               atol=1e-9 * np.max(np.abs(reference.command)))
+    assert run.result.spectral_radius == pytest.approx(reference.spectral_radius, rel=1e-12)
+
+
+def test_on_acceleration_feedback_the_adaptive_law_follows_a_step_and_retunes_the_filter():
+    # 0.020 -> 0.024 s at 3 s: the fixed filtered loop goes unstable; the adaptive one
+    # switches once, to within T/4 of 0.024 s, and its filter then models that delay.
+    step = DelayProfile.step(0.020, 0.024, 3.0)
+    run, law, kalman, _, _ = filtered_step(step)
+    [switch] = law.switches
+    assert 3.0 < switch.sample * T < 3.5 and abs(switch.new_delay - 0.024) < T / 4
+    assert (kalman.delay_periods, kalman.delay_lead) == decompose_delay(switch.new_delay, T)
+    assert run.result.stable and run.result.spectral_radius < 1.0
+    fixed = filtered_step(step, adaptive=False)[0]
+    assert not fixed.result.stable and fixed.result.spectral_radius > 1.0

@@ -33,7 +33,7 @@ from delay_lqr_ros.core.delay_estimation import DelayEstimator  # noqa: E402
 from delay_lqr_ros.core.delay_history import COLUMNS as DELAY_COLUMNS  # noqa: E402
 from delay_lqr_ros.core.delay_profile import DelayProfile  # noqa: E402
 from delay_lqr_ros.core.discretization import seconds_to_ns  # noqa: E402
-from delay_lqr_ros.core.estimator import DEFAULT_ACCEL_RMS  # noqa: E402
+from delay_lqr_ros.core.estimator import DEFAULT_ACCEL_RMS, DelayAwareEstimator  # noqa: E402
 from delay_lqr_ros.core.ground_motion import episode_ground  # noqa: E402
 from delay_lqr_ros.core.sensors import SensorNoise, Sensors  # noqa: E402
 from delay_lqr_ros.core.simulation import simulate  # noqa: E402
@@ -470,6 +470,49 @@ def test_the_ground_accelerometers_noise_reaches_the_estimator(ground_noise, exp
     config = check_adaptive(values, setup.building, setup.design_delay)
     assert config.estimator['ground_noise'] == expected
     DelayEstimator(setup.building, setup.sample_period, **config.estimator)
+
+
+def test_on_acceleration_feedback_the_adaptive_nodes_follow_the_step_as_the_core(step_setup):
+    """What a rig has: accelerometers only, and a delay that steps.
+
+    The controller feeds its law the Kalman filter's estimate from the plant's noisy
+    sensors/ topics (``feedback: acceleration``), and its delay estimator reads the same
+    topics (remapped).  The core's run with the same filter, law and seeded noise
+    (``simulate_delay_profile(estimator=...)``) switches at the same sample and commands the
+    same forces; the switch retunes the node's filter to the new delay, as the core's.
+    """
+    s, rms, seed = step_setup, DEFAULT_ACCEL_RMS, 5
+    overrides = {'plant': {'floor_accel_rms': [rms], 'ground_accel_rms': rms,
+                           'sensor_seed': seed},
+                 'controller': {**ADAPTIVE, 'adaptive_accel_noise': rms,
+                                'feedback': 'acceleration', 'ground_rms': rms,
+                                'measurement_covariance': [rms ** 2] * 3},
+                 'delay': STEP}
+    with Episode(s, overrides=overrides, remap={'controller': SENSED},
+                 log_level='warn') as episode:
+        result = episode.run(timeout=600)
+        law, kalman = episode.controller.adaptive_law, episode.controller.estimator
+    ground = episode_ground(s.record, s.pga_g, s.duration, s.sample_period)
+    sensors = Sensors(s.building, floor_rms=rms, ground_rms=rms)
+    core_law = adaptive_law(s.building, s.sample_period, s.Q, s.R, DESIGN_DELAY, LARGEST,
+                            estimator={'accel_noise': rms}, max_force=DEFAULT_MAX_FORCE)
+    core_kalman = DelayAwareEstimator(sensors, s.sample_period, DESIGN_DELAY,
+                                      max_l=core_law.law.max_l)
+    core = simulate_delay_profile(
+        s.building, s.sample_period, ground, core_law.design,
+        DelayProfile.step(DESIGN_DELAY, STEPPED, STEP_AT), core_law, load_cell=True,
+        noise=SensorNoise(sensors, seed), estimator=core_kalman)
+    assert result.reason == 'completed' and result.samples == 2000
+    [switch] = law.switches
+    assert [c.sample for c in core.switches] == [switch.sample]
+    assert STEP_AT < switch.sample * s.sample_period and abs(switch.new_delay - STEPPED) < (
+        s.sample_period / 4)
+    reference = core.result.command
+    np.testing.assert_allclose(result.command, reference, rtol=0,
+                               atol=1e-9 * np.max(np.abs(reference)))
+    assert (kalman.delay_periods, kalman.delay_lead) == (core_kalman.delay_periods,
+                                                         core_kalman.delay_lead)
+    assert core.result.stable
 
 
 def test_a_remapping_of_a_node_the_episode_has_not_is_refused(step_setup):

@@ -15,8 +15,10 @@ from .blas import blas_single_threaded
 from .controller import DelayCompensatedLaw
 from .delay_profile import DelayProfile
 from .discretization import SampleIntegrator, seconds_to_ns
+from .estimator import DelayAwareEstimator
 from .force_schedule import ForceQueue
 from .lqr import Design
+from .output_stability import output_feedback_spectral_radius
 from .model import ShearBuilding
 from .sensors import SensorNoise
 from .simulation import is_diverged, saturate, SimulationResult
@@ -55,7 +57,8 @@ def simulate_delay_profile(building: ShearBuilding, sample_period: float, ground
                            design: Design, profile: DelayProfile,
                            adaptive: AdaptiveLaw | None = None,
                            force_limit: float = 0.0, load_cell: bool = False,
-                           noise: SensorNoise | None = None) -> AdaptiveRun:
+                           noise: SensorNoise | None = None,
+                           estimator: DelayAwareEstimator | None = None) -> AdaptiveRun:
     """Simulate the closed loop while the actual delay follows ``profile``.
 
     Parameters
@@ -79,6 +82,12 @@ def simulate_delay_profile(building: ShearBuilding, sample_period: float, ground
         Noise on what the adaptive law's estimator reads, one draw a sample: every floor's
         accelerometer, then the ground's (a ``Sensors`` of every floor and the ground).  The
         run's own accelerations stay noise-free.
+    estimator : estimator.DelayAwareEstimator, optional
+        Acceleration feedback, as ``simulate(feedback='acceleration')``: the law is fed this
+        Kalman filter's estimate from its sensors (every floor and the ground) reading Z(k)
+        with the force acting just after kT, plus ``noise``'s draw of the sample (the same
+        readings the adaptive law's estimator gets).  A switch of the adaptive law retunes it
+        to the new design delay at the same sample, from the command of that sample on.
 
     Returns
     -------
@@ -89,6 +98,10 @@ def simulate_delay_profile(building: ShearBuilding, sample_period: float, ground
     if noise is not None and noise.n_channels != building.n_stories + 1:
         raise ValueError(f'noise: expected the channels of every floor and the ground '
                          f'({building.n_stories + 1}), got {noise.n_channels}')
+    if estimator is not None and (estimator.sensors.n_channels != building.n_stories + 1
+                                  or not estimator.sensors.ground):
+        raise ValueError('estimator: expected a filter of every floor and the ground, got '
+                         + estimator.sensors.describe())
     a, b, e = building.state_space()
     ca, da = building.absolute_acceleration_output()
     integrator = SampleIntegrator(a, b, e, sample_period, ca, da)
@@ -106,6 +119,9 @@ def simulate_delay_profile(building: ShearBuilding, sample_period: float, ground
     delays, designed = np.zeros(n_samples), np.zeros(n_samples)
     estimates, confidences = np.full(n_samples, np.nan), np.full(n_samples, np.nan)
     release, diverged_at = None, None
+    if estimator is not None:
+        c_s, d_s = estimator.sensors.output()
+    drawn = np.zeros(n_stories + 1)
     # One BLAS thread, as the controller's estimator process runs: the estimator's products
     # (a window's candidates x readings) are too small for OpenBLAS's threads, which took
     # a second core and gave no time back (bench/bench_adaptive.py's cost table).
@@ -115,9 +131,22 @@ def simulate_delay_profile(building: ShearBuilding, sample_period: float, ground
                 diverged_at = k
                 break
             states[k] = z
-            commands[k] = law.command(z)
-            designed[k] = law.design.delay
             start = k * period_ns
+            if noise is not None:
+                drawn = noise.draw()
+            if estimator is None:
+                commands[k] = law.command(z)
+            else:
+                # The force acting just after kT, U(k) not queued yet (as the plant's sensors).
+                acting = forces.begin(start)
+                x_hat = estimator.estimate(c_s @ z + d_s @ acting + drawn[:n_stories],
+                                           ground[k] + drawn[n_stories])
+                design_before = law.design
+                commands[k] = law.command(x_hat)
+                if law.design is not design_before:
+                    estimator.retune(law.design.delay)
+                estimator.record(saturate(commands[k], force_limit))
+            designed[k] = law.design.delay
             delays[k] = profile.at(k * sample_period)
             release = max(start + seconds_to_ns(delays[k]), release or 0)
             forces.push(release, saturate(commands[k], force_limit))
@@ -128,7 +157,6 @@ def simulate_delay_profile(building: ShearBuilding, sample_period: float, ground
             if adaptive is not None:
                 read_accel, read_ground = accel[k], ground[k]
                 if noise is not None:
-                    drawn = noise.draw()
                     read_accel = read_accel + drawn[:n_stories]
                     read_ground = read_ground + drawn[-1]
                 estimate = adaptive.observe(read_accel, read_ground,
@@ -136,8 +164,9 @@ def simulate_delay_profile(building: ShearBuilding, sample_period: float, ground
                 estimates[k], confidences[k] = estimate.delay, estimate.confidence
 
     end = n_samples if diverged_at is None else diverged_at
-    rho = spectral_radius(building, sample_period, law.design,
-                          profile.at(n_samples * sample_period))
+    last = profile.at(n_samples * sample_period)
+    rho = (spectral_radius(building, sample_period, law.design, last) if estimator is None
+           else output_feedback_spectral_radius(sample_period, law.design, estimator, last))
     result = SimulationResult(
         time=np.arange(end) * sample_period, drift=states[:end, :n_stories],
         drift_velocity=states[:end, n_stories:], accel=accel[:end], command=commands[:end],

@@ -156,7 +156,7 @@ class AdaptiveMode(DesignSwitching):
         if adaptive is None:
             return
         if self._joined is None:
-            self._joined = bool(np.any(z))
+            self._joined = not self._started_at_rest(stamp, z)
             self._first = stamp // self._step
         wait = self._wait
         while worker.outstanding and not worker.failure:
@@ -174,6 +174,10 @@ class AdaptiveMode(DesignSwitching):
                 f'{adaptive.estimate.delay:.6g} s, confidence {adaptive.estimate.confidence:.3f}'
                 f'; command jump {switch.jump:.4g} N, blended over {switch.blend_samples} '
                 'samples)')
+
+    def _started_at_rest(self, stamp, z):
+        """Return True if the first state, Z(k) stamped ``stamp``, is the episode's at rest."""
+        return not np.any(z)
 
     def issued(self, stamp, u):
         """Keep the command issued at ``stamp`` for the estimator (adaptive mode only)."""

@@ -89,11 +89,6 @@ def check_adaptive(values, building, design_delay):
     if not values['enabled']:
         raise ParameterError('adaptive: true needs enabled: true (deactivate the controller '
                              'for zero force)')
-    # A controller with an output-feedback mode: its filter follows the design delay of a
-    # parameter change only, not of an adaptive switch.
-    if values.get('feedback', 'state') != 'state':
-        raise ParameterError('adaptive: true needs feedback: state, got feedback: '
-                             + str(values['feedback']))
     try:
         settings = RedesignSettings(
             values['max_design_delay'], **{name: values[f'adaptive_{name}'] for name in (

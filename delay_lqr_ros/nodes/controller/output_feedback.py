@@ -136,11 +136,36 @@ class OutputFeedback:
     def _take_design(self, stamp):
         """Take a pending design; retune the filter to its design delay at the same sample."""
         enabling = super()._take_design(stamp)
-        delay = self._active_config.design.delay
+        adaptive = self.adaptive_law
+        self._follow((adaptive.design if adaptive is not None else self._active_config.design)
+                     .delay)
+        return enabling
+
+    def adapt(self, stamp, z):
+        """Let the adaptive law switch at Z(k); retune the filter to a switch's design delay.
+
+        As a parameter change's: the filter assumes the new delay from the command of this
+        sample on (``simulate_delay_profile(estimator=...)`` does the same).
+        """
+        super().adapt(stamp, z)
+        if self.adaptive_law is not None:
+            self._follow(self.adaptive_law.design.delay)
+
+    def _started_at_rest(self, stamp, z):
+        """Return True at the episode's first sample (stamp 0), as the filter's own start.
+
+        A filter's estimate is never exactly at rest, so it cannot tell; in real time (stamps
+        from the wall clock) the controller's start counts as joining a running episode.
+        """
+        if self._estimator is None:
+            return super()._started_at_rest(stamp, z)
+        return stamp == 0
+
+    def _follow(self, delay):
+        """Retune the filter (if any) to ``delay`` [s] unless it assumes it already."""
         if self._estimator is not None and delay != self._filter_delay:
             self._estimator.retune(delay)
             self._filter_delay = delay
-        return enabling
 
     def _on_floors(self, msg):
         sample = self.guard.read(topics.SENSOR_FLOOR_ACCELERATION, self._read_floors, msg,
