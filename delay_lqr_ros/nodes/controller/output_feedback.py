@@ -203,6 +203,7 @@ class OutputFeedback:
             self.filter_settling_held += 1
             self._resume = not self._unsettled  # the law rejoins as after an activation
             self._bumpless.idle()
+            self.adapt(stamp, x_hat)   # the adaptive mode's worker answered all the same
             u = self._send_zero(stamp)
         else:
             u = self._answer(stamp, x_hat, enabling, stamp != 0)
