@@ -145,11 +145,13 @@ def simulate_delay_profile(building: ShearBuilding, sample_period: float, ground
                 commands[k] = law.command(x_hat)
                 if law.design is not design_before:
                     estimator.retune(law.design.delay)
-                estimator.record(saturate(commands[k], force_limit))
+            force = saturate(commands[k], force_limit)
+            if estimator is not None:
+                estimator.record(force)
             designed[k] = law.design.delay
             delays[k] = profile.at(k * sample_period)
             release = max(start + seconds_to_ns(delays[k]), release or 0)
-            forces.push(release, saturate(commands[k], force_limit))
+            forces.push(release, force)
             segments = forces.segments(start, start + period_ns)
             applied[k] = segments[0][1]
             out = integrator.advance(z, ground[k], ground[k + 1], segments)
