@@ -182,3 +182,42 @@ def test_a_command_not_known_holds_the_evaluations_until_it_has_left_the_window(
     assert 0 <= resumed - (unknown + WINDOW + history) < 5
     assert np.all(np.diff(evaluated[evaluated >= resumed]) == 5)
     assert abs(estimate.delay - TRUE) <= T / 10
+
+
+@pytest.mark.parametrize('kept', [1, 64])
+def test_a_long_gap_told_as_one_unknown_command_and_its_last_samples_gives_the_same_estimates(
+        kept):
+    """A long gap told as one unknown command, then its last samples: the estimates told each.
+
+    A worker far behind: the controller tells a long gap as one command not known, then the
+    ``kept`` last samples without accelerations (``adaptive_mode.KEEP_SAMPLES`` of them).  The
+    estimator counts fewer samples than passed, yet once the unknown command has left its
+    window its estimates are those of the gap told sample by sample (each with its command,
+    the accelerations missing), and within a tenth of a period of the delay.
+    """
+    result = run()
+    n = len(result.time)
+    gap = range(round((STRONG + 0.3) / T), round((STRONG + 0.3) / T) + 300)
+    history = decompose_delay(0.05, T)[0]
+    told = DelayEstimator(BUILDING, T, 0.020, 0.05)
+    compressed = DelayEstimator(BUILDING, T, 0.020, 0.05)
+    both = []
+    for k in range(n):
+        if k in gap:
+            told.update(result.command[k], None, result.ground[k])
+            if k == gap.stop - kept - 1:
+                compressed.update(None, None, None)
+            elif k >= gap.stop - kept:
+                compressed.update(result.command[k], None, result.ground[k])
+            continue
+        both.append((k, told.update(result.command[k], result.accel[k], result.ground[k]),
+                     compressed.update(result.command[k], result.accel[k], result.ground[k])))
+    # The compressed estimator evaluates again once the unknown command has left its window
+    # and the commands it draws on, and half of its window has accelerations.
+    resumed = next(k for k, _, estimate in both if k > gap.stop and estimate.evaluated)
+    earliest = max(gap.stop - kept + WINDOW + history, gap.stop + WINDOW // 2 - 1)
+    assert 0 <= resumed - earliest < 5
+    after = [(a.delay, b.delay) for k, a, b in both if k >= resumed + WINDOW]
+    assert len(after) > 300
+    np.testing.assert_allclose(*zip(*after), rtol=0, atol=T / 100)
+    assert np.max(np.abs(np.array(after) - TRUE)) <= T / 10

@@ -33,6 +33,7 @@ from delay_lqr_ros.core.ground_motion import episode_ground  # noqa: E402
 from delay_lqr_ros.core.lqr import design_gain  # noqa: E402
 from delay_lqr_ros.core.simulation import simulate  # noqa: E402
 from delay_lqr_ros.nodes.common.wall_clock import now_ns  # noqa: E402
+from delay_lqr_ros.nodes.controller.adaptive_mode import KEEP_SAMPLES, UNKNOWN  # noqa: E402
 from delay_lqr_ros.nodes.controller.estimator_worker import (  # noqa: E402
     EstimatorWorker, SAMPLE)
 from delay_lqr_ros.nodes.transport.messages import (  # noqa: E402
@@ -130,6 +131,48 @@ def test_lost_and_left_out_samples_reach_the_estimator_in_order_with_what_is_kno
             assert ground is None, k
         else:
             assert ground == pytest.approx(GROUND[k], rel=1e-12), k
+
+
+def test_a_gap_longer_than_the_samples_kept_goes_as_one_unknown_command_and_the_last_kept(
+        rig):
+    """Far behind for longer than KEEP_SAMPLES: the older samples go as one command not known.
+
+    The estimator then waits until that command has left its window
+    (test_core_delay_estimation_missing.py checks the estimates after such a gap).
+    """
+    controller, peer = rig.start('/adaptive_far_behind', {
+        'mode': 'realtime', 'design_delay': 0.01, 'adaptive': True, 'max_design_delay': 0.02},
+        {'state': JointState, 'floor_acceleration': JointState, 'ground_acceleration': Imu})
+    worker = controller._worker
+    worker.answers(30.0)
+    assert worker.ready and not worker.failure
+    requests = []
+    worker.send = lambda *request: requests.append(request)
+    behind = range(3, 3 + KEEP_SAMPLES + 10)
+    samples = behind.stop + 2
+    start = now_ns() - 5_000_000_000
+    issued = []
+    for k in range(samples):
+        stamp = start + k * PERIOD_NS
+        worker.ready = k not in behind
+        k_data = k % SAMPLES
+        [(answered, u)] = rig.exchange(controller, peer, [
+            ('ground_acceleration', ground_message(stamp, GROUND[k_data])),
+            ('floor_acceleration', floor_acceleration_message(stamp, ACCEL[k_data])),
+            ('state', state_message(stamp, STATES[k_data]))])
+        issued.append(np.asarray(u, dtype=float))
+        spin_until(rig, lambda: controller._sent == stamp)
+    assert controller.adaptive_values()['adaptive.samples_left_out'] == len(behind)
+    first = start // PERIOD_NS
+    sent = [*range(behind.start), *range(behind.stop, samples)]
+    assert [r[1] - first for r in requests] == sent
+    gap = requests[behind.start][6]
+    assert [len(r[6]) for r in requests] == [0] * behind.start + [1 + KEEP_SAMPLES] + [0]
+    assert gap[0] == UNKNOWN
+    for k, (command, accel, ground, force) in zip(behind[-KEEP_SAMPLES:], gap[1:]):
+        np.testing.assert_array_equal(command, issued[k], err_msg=f'sample {k}')
+        assert accel is None, k
+        assert ground == pytest.approx(GROUND[k % SAMPLES], rel=1e-12), k
 
 
 def test_a_sample_the_estimator_refuses_is_taken_without_its_measurements():
