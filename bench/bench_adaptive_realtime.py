@@ -15,9 +15,15 @@ state and accelerations with that probability, seeded; the plant's publishes of 
 wrapped here): every subscriber misses them, the controller makes up for them and tells its
 estimator they are missing.  Each run prints the samples lost and made up, and the last
 estimate of the delay the recorder has.
+With ``--feedback state,acceleration`` the runs are made again on acceleration feedback, what a
+rig has: the plant's accelerometers read with noise (``ACCEL_RMS`` on every floor and the
+ground, seeded), the controller's Kalman filter on them, and its delay estimator remapped onto
+the same noisy topics.  For each feedback a last row gives the switch of the core's reference
+run of the step (:func:`core.adaptive_simulation.simulate_delay_profile`, the same law,
+filter and seeded noise, no time but the samples'): where lockstep switches, to compare.
 
     python bench/bench_adaptive_realtime.py [--duration S] [--step-at S] [--sample-period T]
-                                            [--lose F,F] [--domain-id ID]
+                                            [--lose F,F] [--feedback LIST] [--domain-id ID]
 
 ``--sample-period T`` runs at another rate (the nodes discretize the model for it), for a
 machine too loaded to keep 2 ms.
@@ -35,10 +41,21 @@ import numpy as np
 
 from bench_realtime import (
     domain_option, in_process, loop_cells, PATIENT_OVERRUN, print_table, use_domain)
+from delay_lqr_ros.sensing import merge_overrides
 
 
 LOSS_SEED = 7
 """Seed of the samples a run with lost samples loses."""
+ACCEL_RMS = 0.03 * 9.80665 / 10.0
+"""Accelerometer noise [m/s^2] of the acceleration-feedback runs: ``core.estimator``'s
+``DEFAULT_ACCEL_RMS`` (0.003 g), at which the adaptive mode meets its goals
+(docs/adaptive.md)."""
+SENSOR_SEED = 5
+"""Seed of the plant's sensor noise in the acceleration-feedback runs (and of the core's)."""
+SENSED = {'floor_acceleration': 'sensors/floor_acceleration',
+          'ground_acceleration': 'sensors/ground_acceleration'}
+"""The adaptive controller's remapping onto the plant's noisy accelerometers."""
+DESIGN_DELAY, STEPPED, LARGEST = 0.020, 0.024, 0.04
 
 
 def fractions(text):
@@ -72,10 +89,59 @@ def losing(stepper, fraction, seed):
     return decided
 
 
-def run(setup, controller, delay, lose=0.0):
+def feedback_nodes(feedback):
+    """Return ``(overrides, remap)`` of the nodes for ``feedback`` ('state': none)."""
+    if feedback == 'state':
+        return {}, None
+    rms = ACCEL_RMS
+    return ({'plant': {'floor_accel_rms': [rms], 'ground_accel_rms': rms,
+                       'sensor_seed': SENSOR_SEED},
+             'controller': {'feedback': 'acceleration', 'ground_rms': rms,
+                            'measurement_covariance': [rms ** 2] * 3,
+                            'adaptive_accel_noise': rms}},
+            {'controller': SENSED})
+
+
+def core_switches(setup, feedback, step_at):
+    """Return the switches of the core's reference run of the step on ``feedback``."""
+    from delay_lqr_ros.core.adaptive import adaptive_law
+    from delay_lqr_ros.core.adaptive_simulation import simulate_delay_profile
+    from delay_lqr_ros.core.delay_profile import DelayProfile
+    from delay_lqr_ros.core.estimator import DelayAwareEstimator
+    from delay_lqr_ros.core.ground_motion import episode_ground
+    from delay_lqr_ros.core.sensors import SensorNoise, Sensors
+    from delay_lqr_ros.nodes.common.params import DEFAULT_MAX_FORCE
+
+    s = setup
+    ground = episode_ground(s.record, s.pga_g, s.duration, s.sample_period)
+    noisy = feedback == 'acceleration'
+    law = adaptive_law(s.building, s.sample_period, s.Q, s.R, DESIGN_DELAY, LARGEST,
+                       estimator={'accel_noise': ACCEL_RMS} if noisy else None,
+                       max_force=DEFAULT_MAX_FORCE)
+    options = {}
+    if noisy:
+        sensors = Sensors(s.building, floor_rms=ACCEL_RMS, ground_rms=ACCEL_RMS)
+        options = {'noise': SensorNoise(sensors, SENSOR_SEED),
+                   'estimator': DelayAwareEstimator(sensors, s.sample_period, DESIGN_DELAY,
+                                                    max_l=law.law.max_l)}
+    run = simulate_delay_profile(s.building, s.sample_period, ground, law.design,
+                                 DelayProfile.step(DESIGN_DELAY, STEPPED, step_at), law,
+                                 load_cell=True, **options)
+    return run.switches
+
+
+def describe(switches, sample_period):
+    """Return the switches as a cell: old -> new delay [ms] at the time [s] of each."""
+    return ', '.join(f'{1e3 * s.old_delay:.3f} -> {1e3 * s.new_delay:.3f} ms at '
+                     f'{s.sample * sample_period:.3f} s' for s in switches) or 'none'
+
+
+def run(setup, controller, delay, lose=0.0, remap=None):
     """Run one real-time episode, a random ``lose`` fraction of its samples lost.
 
-    Return its result, switches, samples behind, samples lost and samples made up.
+    ``controller`` holds every node's overrides but the delay node's (``{node: {...}}``);
+    ``remap`` the nodes' remappings.  Return its result, switches, samples behind, samples
+    lost and samples made up.
     """
 
     @contextlib.contextmanager
@@ -87,12 +153,12 @@ def run(setup, controller, delay, lose=0.0):
                      values=episode.controller.adaptive_values(), lost=sum(decided.values()),
                      made_up=episode.controller.samples_made_up)
 
-    overrides = {'controller': controller, 'delay': delay, 'plant': dict(PATIENT_OVERRUN)}
-    result, found = in_process(setup, overrides, around=adaptive, log_level='warn')
+    overrides = merge_overrides({'plant': dict(PATIENT_OVERRUN)}, controller,
+                                {'delay': delay})
+    result, found = in_process(setup, overrides, around=adaptive, log_level='warn',
+                               remap=remap)
     law = found['law']
-    switches = '-' if law is None else ', '.join(
-        f'{1e3 * s.old_delay:.3f} -> {1e3 * s.new_delay:.3f} ms at '
-        f'{s.sample * setup.sample_period:.3f} s' for s in law.switches) or 'none'
+    switches = '-' if law is None else describe(law.switches, setup.sample_period)
     return (result, switches, found['values'].get('adaptive.samples_behind', '-'),
             found['lost'], found['made_up'])
 
@@ -116,31 +182,48 @@ def main():
     parser.add_argument('--lose', type=fractions, default=(0.05, 0.2),
                         help='fractions of the samples lost in the step runs added, comma-'
                              'separated (0.05,0.2; empty: none)')
+    parser.add_argument('--feedback', default='state', metavar='LIST',
+                        help="the controller's feedback in turn, comma-separated: state, "
+                             'acceleration (noisy accelerometers, the estimator on them too); '
+                             'default state')
     domain_option(parser)
     args = parser.parse_args()
+    feedbacks = args.feedback.split(',')
+    if not set(feedbacks) <= {'state', 'acceleration'}:
+        parser.error(f'--feedback: expected state and/or acceleration, got {args.feedback!r}')
     use_domain(args.domain_id)
     from delay_lqr_ros.core.config import load_setup
 
     base = load_setup()
-    setup = base.with_changes(duration=args.duration, design_delay=0.020, delay=0.020,
+    setup = base.with_changes(duration=args.duration, design_delay=DESIGN_DELAY,
+                              delay=DESIGN_DELAY,
                               sample_period=args.sample_period or base.sample_period)
-    adaptive = {'adaptive': True, 'max_design_delay': 0.04}
-    step = {'drift': 'step', 'drift_delay': 0.024, 'drift_start': args.step_at}
-    stepped = f'adaptive, step to 0.024 s at {args.step_at:g} s'
-    runs = [('fixed, constant 0.020 s', {}, {}, 0.0),
-            ('adaptive, constant 0.020 s', adaptive, {}, 0.0),
-            (stepped, adaptive, step, 0.0)] + [
-        (f'{stepped}, {100 * fraction:g} % of the samples lost', adaptive, step, fraction)
-        for fraction in args.lose]
+    adaptive = {'adaptive': True, 'max_design_delay': LARGEST}
+    step = {'drift': 'step', 'drift_delay': STEPPED, 'drift_start': args.step_at}
+    stepped = f'adaptive, step to {STEPPED:g} s at {args.step_at:g} s'
     print(f'real-time mode, T = {1e3 * setup.sample_period:g} ms, {setup.n_samples} samples, '
           f'{os.cpu_count()} cores, {time.strftime("%Y-%m-%d", time.gmtime())}')
     rows = []
-    for name, controller, delay, lose in runs:
-        load = os.getloadavg()[0]
-        result, switches, behind, lost, made_up = run(setup, controller, delay, lose)
-        rows.append([name + ('' if result.reason == 'completed' else f' ({result.reason})'),
-                     f'{load:.1f}', *loop_cells(result.realtime, result.samples), switches,
-                     str(behind), f'{lost} / {made_up}', final_estimate(result)])
+    for feedback in feedbacks:
+        nodes, remap = feedback_nodes(feedback)
+        on = '' if feedback == 'state' else f', {feedback} feedback'
+        runs = [(f'fixed, constant {DESIGN_DELAY:g} s', {}, {}, 0.0),
+                (f'adaptive, constant {DESIGN_DELAY:g} s', adaptive, {}, 0.0),
+                (stepped, adaptive, step, 0.0)] + [
+            (f'{stepped}, {100 * fraction:g} % of the samples lost', adaptive, step, fraction)
+            for fraction in args.lose]
+        for name, controller, delay, lose in runs:
+            load = os.getloadavg()[0]
+            result, switches, behind, lost, made_up = run(
+                setup, merge_overrides(nodes, {'controller': controller}), delay, lose,
+                remap if controller else None)
+            rows.append([name + on + ('' if result.reason == 'completed'
+                                      else f' ({result.reason})'),
+                         f'{load:.1f}', *loop_cells(result.realtime, result.samples), switches,
+                         str(behind), f'{lost} / {made_up}', final_estimate(result)])
+        rows.append([f'{stepped}{on}: the core (where lockstep switches)', '-', '-', '-', '-', '-',
+                     '-', describe(core_switches(setup, feedback, args.step_at),
+                                   setup.sample_period), '-', '-', '-'])
     print_table(rows, ['run', 'load', 'jitter p50 [us]', 'p99 [us]', 'max [us]', 'late',
                        'missed ticks', 'switches', 'estimator behind at the end [samples]',
                        'samples lost / made up', 'last estimate [ms]'])

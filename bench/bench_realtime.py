@@ -161,7 +161,7 @@ def _nothing(episode):
 
 
 def in_process(setup, overrides=None, *, around=_nothing, timeout=60.0, log_level=None,
-               peer_timeout_ends=False):
+               peer_timeout_ends=False, remap=None):
     """Run a real-time episode in this process (``harness.Episode``).
 
     Parameters
@@ -179,6 +179,8 @@ def in_process(setup, overrides=None, *, around=_nothing, timeout=60.0, log_leve
         The nodes' log level.
     peer_timeout_ends : bool
         A peer's timeout ends the run with the recorder's result, not the error.
+    remap : dict, optional
+        ``{node: {topic: topic}}`` remappings (``harness.Episode``'s ``remap``).
 
     Returns
     -------
@@ -188,11 +190,13 @@ def in_process(setup, overrides=None, *, around=_nothing, timeout=60.0, log_leve
     from delay_lqr_ros.harness import Episode
 
     # Only what is asked for: --against runs older trees (no log_level, no PeerTimeoutError).
-    quiet = {} if log_level is None else {'log_level': log_level}
+    extra = {} if log_level is None else {'log_level': log_level}
+    if remap:
+        extra['remap'] = remap
     ends = ()
     if peer_timeout_ends:
         from delay_lqr_ros.nodes.common.faults import PeerTimeoutError as ends
-    with Episode(setup, mode='realtime', overrides=overrides, **quiet) as episode:
+    with Episode(setup, mode='realtime', overrides=overrides, **extra) as episode:
         with around(episode) as found:
             try:
                 result = episode.run(timeout=setup.duration + timeout)

@@ -32,7 +32,7 @@ from delay_lqr_ros.core.config import load_setup  # noqa: E402
 from delay_lqr_ros.core.delay_estimation import DelayEstimator  # noqa: E402
 from delay_lqr_ros.core.delay_history import COLUMNS as DELAY_COLUMNS  # noqa: E402
 from delay_lqr_ros.core.delay_profile import DelayProfile  # noqa: E402
-from delay_lqr_ros.core.discretization import seconds_to_ns  # noqa: E402
+from delay_lqr_ros.core.discretization import decompose_delay, seconds_to_ns  # noqa: E402
 from delay_lqr_ros.core.estimator import DEFAULT_ACCEL_RMS, DelayAwareEstimator  # noqa: E402
 from delay_lqr_ros.core.ground_motion import episode_ground  # noqa: E402
 from delay_lqr_ros.core.sensors import SensorNoise, Sensors  # noqa: E402
@@ -43,6 +43,7 @@ from delay_lqr_ros.harness import Episode  # noqa: E402
 from delay_lqr_ros.nodes.common.params import (  # noqa: E402
     DEFAULT_MAX_FORCE, DEFAULT_STALE_TOLERANCE)
 from delay_lqr_ros.nodes.common.specs import defaults  # noqa: E402
+from delay_lqr_ros.nodes.controller.adaptive_mode import MAX_BEHIND  # noqa: E402
 from delay_lqr_ros.nodes.controller.adaptive_params import check_adaptive  # noqa: E402
 from delay_lqr_ros.nodes.controller.estimator_worker import DESIGN  # noqa: E402
 from delay_lqr_ros.nodes.controller.params import CONTROLLER_SPECS  # noqa: E402
@@ -513,6 +514,45 @@ def test_on_acceleration_feedback_the_adaptive_nodes_follow_the_step_as_the_core
     assert (kalman.delay_periods, kalman.delay_lead) == (core_kalman.delay_periods,
                                                          core_kalman.delay_lead)
     assert core.result.stable
+
+
+def test_in_real_time_on_acceleration_feedback_the_estimates_go_on_while_the_filter_settles():
+    """Real time on accelerometers: the filter's settling hold keeps taking the estimates.
+
+    A real-time start counts as joining a running episode: the controller holds zero force
+    while its filter settles (here 167 samples at T = 10 ms), and its estimator's answers are
+    taken all the same, so samples of the hold beyond the worker's ``MAX_BEHIND`` get
+    estimates (before, the hold left the answers waiting: the worker fell 64 behind and every
+    later sample of the hold was left out).  The filter follows the law's design delay.  How
+    the estimate then tracks depends on the machine (real-time delays include the releases'
+    lateness): that is the lockstep test's part.
+    """
+    rms = DEFAULT_ACCEL_RMS
+    setup = load_setup().with_changes(sample_period=0.01, duration=3.0,
+                                      design_delay=DESIGN_DELAY, delay=DESIGN_DELAY)
+    overrides = {'plant': {'floor_accel_rms': [rms], 'ground_accel_rms': rms,
+                           'sensor_seed': 5, 'watchdog_timeout': 5.0,
+                           'max_late_fraction': 0.0},
+                 'controller': {**ADAPTIVE, 'adaptive_accel_noise': rms,
+                                'feedback': 'acceleration', 'ground_rms': rms,
+                                'measurement_covariance': [rms ** 2] * 3}}
+    with Episode(setup, mode='realtime', overrides=overrides, remap={'controller': SENSED},
+                 log_level='error') as episode:
+        listener = episode.add_node(AdaptiveDelayListener(episode))
+        result = episode.run(timeout=120.0)
+        episode.spin_until(lambda: False, timeout=0.5)  # the last messages to the listener
+        controller = episode.controller
+        law, kalman = controller.adaptive_law, controller.estimator
+        held = controller.feedback_health()['filter_settling_held']
+    assert result.reason == 'completed' and result.samples == 300
+    hold = max(kalman.settling_samples, round(DESIGN_DELAY / setup.sample_period))
+    assert held == hold > MAX_BEHIND + 20
+    start, period = result.realtime['start_ns'], round(setup.sample_period * 1e9)
+    during = [k for k in ((stamp - start) // period for stamp in listener.sent)
+              if MAX_BEHIND + 10 <= k < hold]
+    assert during, 'no estimate for the samples of the hold beyond MAX_BEHIND'
+    assert (kalman.delay_periods, kalman.delay_lead) == decompose_delay(
+        law.design.delay, setup.sample_period)
 
 
 def test_a_remapping_of_a_node_the_episode_has_not_is_refused(step_setup):
