@@ -9,6 +9,7 @@ from delay_lqr_ros.core.adaptive import adaptive_law
 from delay_lqr_ros.core.adaptive_simulation import simulate_delay_profile
 from delay_lqr_ros.core.config import load_setup
 from delay_lqr_ros.core.delay_profile import DelayProfile
+from delay_lqr_ros.core.estimator import DelayAwareEstimator
 from delay_lqr_ros.core.ground_motion import episode_ground
 from delay_lqr_ros.core.lqr import design_gain
 from delay_lqr_ros.core.sensors import SensorNoise, Sensors
@@ -41,6 +42,8 @@ T = SETUP.sample_period
      'factors.delay_step: a study whose delay changes has no jitter'),
     ('duration: 2\nmethods: [adaptive]\nfactors: {delay_jitter: 0.001}',
      'methods: adaptive runs without jitter'),
+    ('duration: 2\nmethods: [augmented, adaptive-lqg]\nfactors: {delay_jitter: 0.001}',
+     'methods: adaptive-lqg runs without jitter'),
 ])
 def test_changing_delays_and_adaptive_specs_are_refused_naming_the_field(text, message):
     with pytest.raises(SpecError) as error:
@@ -130,3 +133,51 @@ def test_an_adaptive_case_reads_the_noise_of_its_factors():
     exact = adaptive_law(SETUP.building, T, SETUP.Q, SETUP.R, 0.02, 0.028)
     clean = simulate_delay_profile(SETUP.building, T, ground, exact.design, profile, exact)
     assert [s.sample for s in clean.switches] != [s.sample for s in run.switches]
+
+
+def test_adaptive_lqg_at_its_design_delay_is_augmented_lqg():
+    """Accelerometers only, the delay the design assumed: nothing to adapt.
+
+    The ``adaptive-lqg`` case, run one by one through the reference simulation with its
+    filter, equals the batched ``augmented-lqg`` case of the same scenario (the same filter,
+    noise and seed), without a switch.
+    """
+    rows = run_spec('duration: 1.5\nseed: 4\nmethods: [augmented-lqg, adaptive-lqg]\n'
+                    'factors: {design_delay: [0.02, 0.2], floor_noise_rms: [0.0, 0.0294], '
+                    'ground_noise_rms: 0.0294}')
+    assert len(rows) == 8
+    by_method = {(r['design_delay'], r['floor_noise_rms'], r['method']): r for r in rows}
+    for (design, floor, method), row in by_method.items():
+        if method != 'adaptive-lqg':
+            continue
+        batched = by_method[design, floor, 'augmented-lqg']
+        assert row['scenario'] == batched['scenario']
+        assert row['switches'] == 0 and row['last_design_delay'] == design
+        np.testing.assert_allclose(row['drift_m'], batched['drift_m'], rtol=1e-9)
+        np.testing.assert_allclose(row['accel_m_s2'], batched['accel_m_s2'], rtol=1e-9)
+        assert row['peak_command_N'] == pytest.approx(batched['peak_command_N'], rel=1e-9)
+        assert row['stable'] == batched['stable']
+        assert row['spectral_radius'] == pytest.approx(batched['spectral_radius'], rel=1e-9)
+
+
+def test_adaptive_lqg_follows_a_step_on_accelerometers_as_the_core():
+    """What a rig has: the step's case equals the core's run with the filter and the noise."""
+    rows = run_spec('duration: 2.5\nchange_at: 0.5\nadaptive_margin: 0.008\nseed: 3\n'
+                    'methods: [augmented, adaptive-lqg]\n'
+                    'factors: {design_delay: 0.02, delay_step: 0.004, floor_noise_rms: 0.0294, '
+                    'ground_noise_rms: 0.0294}')
+    fixed, row = rows
+    assert row['method'] == 'adaptive-lqg'
+    ground = episode_ground(SETUP.record, SETUP.pga_g, 2.5, T)
+    sensors = Sensors(SETUP.building, floor_rms=0.0294, ground_rms=0.0294)
+    law = adaptive_law(SETUP.building, T, SETUP.Q, SETUP.R, 0.02, 0.028,
+                       estimator={'accel_noise': 0.0294, 'ground_noise': 0.0294})
+    run = simulate_delay_profile(
+        SETUP.building, T, ground, law.design, DelayProfile.step(0.02, 0.024, 0.5), law,
+        noise=SensorNoise(sensors, sensor_seed(3, row['scenario'])),
+        estimator=DelayAwareEstimator(sensors, T, 0.02, max_l=law.law.max_l))
+    np.testing.assert_allclose(row['drift_m'], run.result.peaks()['drift_m'], rtol=1e-12)
+    assert row['switches'] == len(run.switches) >= 1
+    assert row['last_design_delay'] == pytest.approx(0.024, abs=T / 4)
+    assert row['stable'] and not row['diverged']
+    assert fixed['diverged'] and not fixed['stable']

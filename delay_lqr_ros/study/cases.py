@@ -24,7 +24,7 @@ from ..core.model import ShearBuilding
 from ..core.synthetic import synthetic_record
 from .methods import case_feedback, method_design, sensor_seed
 from .spec import DEFAULTS, FACTORS, SpecError
-from .varying import ADAPTIVE, change_time, final_delays, simulate_batch
+from .varying import ADAPTIVE_METHODS, change_time, final_delays, simulate_batch
 
 COLUMNS = ('case', 'scenario', 'method', 'motion', 'pga_g', 'design_delay', 'delay',
            'delay_error', 'delay_jitter', 'mass_scale', 'stiffness_scale', 'damping_scale',
@@ -191,8 +191,9 @@ def _check_changes(spec, setup, columns):
     if np.any(jittered) and np.any(changing):  # a batch's releases are jittered or profiled
         raise SpecError(f'{spec.path}: factors.{name}: a study whose delay changes has no '
                         'jitter (give delay_jitter 0 with it)')
-    if ADAPTIVE in spec.methods and np.any(jittered):
-        raise SpecError(f'{spec.path}: methods: adaptive runs without jitter (give '
+    adapting = [name for name in spec.methods if name in ADAPTIVE_METHODS]
+    if adapting and np.any(jittered):
+        raise SpecError(f'{spec.path}: methods: {adapting[0]} runs without jitter (give '
                         'delay_jitter 0 with it)')
 
 

@@ -26,6 +26,11 @@
     ``floor_noise_rms`` and ``ground_noise_rms``; the law feeds back the exact state.  Its
     cases run one by one through the reference simulation (see :mod:`.varying`), not the
     batch.
+``adaptive-lqg``
+    What a rig with accelerometers and a drifting delay runs: ``adaptive`` fed, instead of the
+    exact state, ``augmented-lqg``'s Kalman estimate from the same noisy readings its delay
+    estimator reads; at each switch the filter is retuned to the new design delay.  One by
+    one, as ``adaptive``, under any delay profile.
 
 A Smith-predictor form of the LQR (the no-delay gain applied to the state
 predicted with the model and the buffered commands) is the same law as
@@ -41,14 +46,15 @@ from ..core.discretization import discretize
 from ..core.errors import DelayLqrError
 from ..core.lqr import Design, design_gain
 from ..core.sensors import Sensors
-from .varying import ADAPTIVE
+from .varying import ADAPTIVE, ADAPTIVE_LQG, ADAPTIVE_METHODS
 
-STUDY_METHODS = ('augmented', 'none', 'latency', 'adaptive', 'augmented-lqg')
+STUDY_METHODS = ('augmented', 'none', 'latency', 'adaptive', 'augmented-lqg', 'adaptive-lqg')
 DEFAULT_METHODS = ('augmented', 'none', 'latency')
-"""The methods of a spec that names none (``adaptive``, case by case, and ``augmented-lqg``
-are asked for by name)."""
+"""The methods of a spec that names none (the adaptive ones, case by case, and
+``augmented-lqg`` are asked for by name)."""
 FILTERED_METHODS = ('augmented-lqg',)
-"""The methods fed a Kalman estimate from the accelerometers rather than the state."""
+"""The batched methods fed a Kalman estimate from the accelerometers rather than the state
+(at constant delays: :mod:`.spec`); ``adaptive-lqg`` is fed one too, case by case."""
 
 
 class MethodError(DelayLqrError, ValueError):
@@ -87,7 +93,7 @@ def method_design(name, building, sample_period, Q, R, design_delay, synthesis='
 
     Parameters
     ----------
-    name : {'augmented', 'none', 'latency', 'adaptive', 'augmented-lqg'}
+    name : {'augmented', 'none', 'latency', 'adaptive', 'augmented-lqg', 'adaptive-lqg'}
     building : ShearBuilding
         The nominal model the controller is designed with.
     sample_period : float
@@ -103,9 +109,9 @@ def method_design(name, building, sample_period, Q, R, design_delay, synthesis='
     -------
     lqr.Design
         A design with l = 0 for ``none`` and ``latency`` (state feedback only); for
-        ``adaptive``, the augmented design it starts from.
+        the adaptive ones, the augmented design they start from.
     """
-    if name in ('augmented', 'adaptive', 'augmented-lqg'):
+    if name in ('augmented', 'augmented-lqg', *ADAPTIVE_METHODS):
         return design_gain(building, sample_period, Q, R, design_delay, synthesis)
     if name not in STUDY_METHODS:
         raise MethodError(f'method: expected one of {STUDY_METHODS}, got {name!r}')
@@ -130,8 +136,9 @@ def sensor_seed(seed: int, scenario: int) -> int:
 def case_feedback(name, building, floor_noise_rms, ground_noise_rms, seed):
     """Return a case's sensors: None (the exact state and accelerations) or its sensors.
 
-    A ``FILTERED_METHODS`` case is fed back the estimate from them (in the batched core); an
-    ``adaptive`` one with noise feeds back the state, and its delay estimator reads them.
+    A ``FILTERED_METHODS`` case is fed back the estimate from them (in the batched core), an
+    ``adaptive-lqg`` one too (case by case); an ``adaptive`` one with noise feeds back the
+    state, and its delay estimator reads them.
 
     Parameters
     ----------
@@ -149,7 +156,7 @@ def case_feedback(name, building, floor_noise_rms, ground_noise_rms, seed):
     core.batch_estimator.SensorFeedback or None
     """
     noisy = floor_noise_rms > 0 or ground_noise_rms > 0
-    if name not in FILTERED_METHODS and not (name == ADAPTIVE and noisy):
+    if name not in (*FILTERED_METHODS, ADAPTIVE_LQG) and not (name == ADAPTIVE and noisy):
         return None
     sensors = Sensors(building, floor_rms=floor_noise_rms, ground_rms=ground_noise_rms)
     return SensorFeedback(sensors, seed)

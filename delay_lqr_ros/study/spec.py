@@ -21,8 +21,8 @@ Example (every key but ``factors`` has a default)::
       damping_scale: 1.0
       pga_g: [0.12, 0.3]
       delay_step: [-0.002, 0.002]                       # s, at change_at (or delay_drift)
-      floor_noise_rms: [0.0, 0.17]                      # m/s^2, augmented-lqg, adaptive
-      ground_noise_rms: 0.17                            # m/s^2, augmented-lqg, adaptive
+      floor_noise_rms: [0.0, 0.17]                      # m/s^2, augmented-lqg, adaptive(-lqg)
+      ground_noise_rms: 0.17                            # m/s^2, augmented-lqg, adaptive(-lqg)
     ground_motions:                                     # default: the set-up's record
       - elcentro_1940_ns_caltech                        # bundled name or a file
       - folder: records/                                # every .AT2 and .csv in it

@@ -4,10 +4,11 @@ A case's actual delay starts at ``delay`` (design delay + delay error); from ``c
 is ``delay + delay_step`` (a step), or it moves at ``delay_drift`` [s/s] to the episode's end
 (a ramp): a :class:`~delay_lqr_ros.core.delay_profile.DelayProfile`.  The fixed designs of a
 batch under such profiles run together through
-:func:`~delay_lqr_ros.core.batch_profile.simulate_profiles`; the ``adaptive`` cases run one by
-one through the reference simulation
+:func:`~delay_lqr_ros.core.batch_profile.simulate_profiles`; the ``adaptive`` and
+``adaptive-lqg`` cases run one by one through the reference simulation
 (:func:`~delay_lqr_ros.core.adaptive_simulation.simulate_delay_profile` with
-:func:`~delay_lqr_ros.core.adaptive.adaptive_law`): the law's estimator, its re-designs and
+:func:`~delay_lqr_ros.core.adaptive.adaptive_law`; ``adaptive-lqg`` fed back the delay-aware
+Kalman filter's estimate, retuned at each switch): the law's estimator, its re-designs and
 its switches depend on each case's own history, which a batch over the cases does not share.
 Such a case costs about a millisecond per sample (docs/adaptive.md), a batched case some
 microseconds.  Its ``peak_applied_N`` is that of the forces acting at the sample instants
@@ -21,9 +22,13 @@ from ..core.adaptive_simulation import simulate_delay_profile
 from ..core.batch import simulate_cases
 from ..core.batch_profile import simulate_profiles
 from ..core.delay_profile import DelayProfile
+from ..core.estimator import DelayAwareEstimator
 from ..core.sensors import SensorNoise
 
 ADAPTIVE = 'adaptive'
+ADAPTIVE_LQG = 'adaptive-lqg'
+ADAPTIVE_METHODS = (ADAPTIVE, ADAPTIVE_LQG)
+"""The methods whose cases run one by one through the reference simulation, adapting."""
 
 
 def change_time(change_at, duration):
@@ -62,13 +67,17 @@ def delay_profile(delay, step, drift, change_at, duration):
     return DelayProfile.constant(delay)
 
 
-def _adaptive_case(plant, nominal, setup, ground, design_delay, profile, margin, sensed=None):
+def _adaptive_case(plant, nominal, setup, ground, design_delay, profile, margin, sensed=None,
+                   filtered=False):
     """Run one adaptive case; return its metrics (as one case of simulate_cases) and record.
 
     ``sensed``: the accelerometers its estimator reads (a SensorFeedback), None for exact ones.
     The estimator is told their noise; a floor noise of 0 leaves its default (it needs one).
+    ``filtered`` (``adaptive-lqg``): the law is fed the estimate of the delay-aware Kalman
+    filter of the nominal building from the same readings (``augmented-lqg``'s filter, its
+    history as long as the law's), instead of the exact state.
     """
-    options, noise = {}, None
+    options, noise, estimator = {}, None, None
     if sensed is not None:
         sensors = sensed.sensors
         noise = SensorNoise(sensors, sensed.seed)
@@ -78,8 +87,11 @@ def _adaptive_case(plant, nominal, setup, ground, design_delay, profile, margin,
             options['ground_noise'] = sensors.ground_rms
     law = adaptive_law(nominal, setup.sample_period, setup.Q, setup.R, design_delay,
                        design_delay + margin, estimator=options)
+    if filtered:
+        estimator = DelayAwareEstimator(sensed.sensors, setup.sample_period, design_delay,
+                                        max_l=law.law.max_l)
     run = simulate_delay_profile(plant, setup.sample_period, ground, law.design, profile, law,
-                                 setup.force_limit, noise=noise)
+                                 setup.force_limit, noise=noise, estimator=estimator)
     result = run.result
     n_stories, n_actuators = plant.n_stories, plant.n_actuators
 
@@ -134,7 +146,7 @@ def simulate_batch(plants, nominal, setup, ground, designs, cases, change_at, ma
     duration = setup.duration
     profiles = [delay_profile(d, s, r, change_at, duration) for d, s, r in zip(
         cases['delay'].tolist(), cases['delay_step'].tolist(), cases['delay_drift'].tolist())]
-    adaptive = np.asarray(cases['method'] == ADAPTIVE, dtype=bool)
+    adaptive = np.isin(cases['method'], ADAPTIVE_METHODS)
     fixed = np.flatnonzero(~adaptive)
     changing = np.any(cases['delay_step'] != 0) or np.any(cases['delay_drift'] != 0)
     metrics = None
@@ -159,7 +171,8 @@ def simulate_batch(plants, nominal, setup, ground, designs, cases, change_at, ma
         out[key][fixed] = values
     for c in np.flatnonzero(adaptive):
         case = _adaptive_case(plants[c], nominal, setup, ground, float(cases['design_delay'][c]),
-                              profiles[c], margin, None if feedback is None else feedback[c])
+                              profiles[c], margin, None if feedback is None else feedback[c],
+                              cases['method'][c] == ADAPTIVE_LQG)
         for key, value in case.items():
             out[key][c] = value
     return out
