@@ -337,7 +337,7 @@ def run_episode(setup: Setup | None = None, *, control: bool = True, method: str
                 executor: str | None = None, timeout: float = 60.0, namespace: str | None = None,
                 output_dir: str = '', use_sim_time: bool = True, mode: str = LOCKSTEP,
                 overrides: dict | None = None, log_level: str | None = None, progress=None,
-                **changes) -> EpisodeResult:
+                remap: dict | None = None, **changes) -> EpisodeResult:
     """Run one episode through the plant, controller, delay and recorder nodes.
 
     Parameters
@@ -367,6 +367,8 @@ def run_episode(setup: Setup | None = None, *, control: bool = True, method: str
         Lowest severity the nodes log (e.g. 'warn'); default rcutils' (info).
     progress : callable, optional
         See :meth:`Episode.run`.
+    remap : dict, optional
+        Node name -> {topic: topic} remappings (see :class:`Episode`).
     **changes
         Setup fields to replace, e.g. ``design_delay=0.2, delay=0.2, record='x.AT2'``.
 
@@ -385,7 +387,7 @@ def run_episode(setup: Setup | None = None, *, control: bool = True, method: str
     with Episode(setup, control=control, method=method, executor=executor,
                  namespace=namespace, output_dir=output_dir,
                  use_sim_time=use_sim_time, mode=mode, overrides=overrides,
-                 log_level=log_level) as episode:
+                 log_level=log_level, remap=remap) as episode:
         result = episode.run(timeout, progress)
     # The nodes' reference cycles hold the context, and with it a DDS participant, until the
     # collector finds them (rarely, once a start-up is frozen: see collection_frozen); a

@@ -17,7 +17,10 @@ from delay_lqr_ros.core.adaptive import adaptive_law
 from delay_lqr_ros.core.adaptive_simulation import simulate_delay_profile
 from delay_lqr_ros.core.config import load_setup
 from delay_lqr_ros.core.delay_profile import DelayProfile
+from delay_lqr_ros.core.estimator import DelayAwareEstimator
 from delay_lqr_ros.core.ground_motion import episode_ground
+from delay_lqr_ros.core.sensors import SensorNoise, Sensors
+from delay_lqr_ros.nodes.common.params import DEFAULT_MAX_FORCE
 
 plot_episode = plots.plot_episode
 STEP = ['--design-delay', '0.02', '--delay-profile', 'step:0.02,0.024,3', '--duration', '4']
@@ -120,3 +123,73 @@ def test_delay_and_delay_profile_together_are_refused(capsys):
 def test_no_control_with_a_delay_profile_is_refused(capsys):
     assert main(['simulate', '--no-control', '--delay-profile', 'step:0.02,0.024,3']) == 2
     assert '--no-control: the uncontrolled building has no delay' in capsys.readouterr().err
+
+
+NOISE = 0.0294
+SENSING = ['--feedback', 'acceleration', '--noise', str(NOISE), '--sensor-seed', '5']
+
+
+def accelerometer_reference(load_cell=False):
+    """Return the core's adaptive run of STEP on the noisy accelerometers (filter and noise)."""
+    setup = load_setup().with_changes(duration=4.0, design_delay=0.02, delay=0.02)
+    T = setup.sample_period
+    sensors = Sensors(setup.building, floor_rms=NOISE, ground_rms=NOISE)
+    law = adaptive_law(setup.building, T, setup.Q, setup.R, 0.02, 0.04,
+                       estimator={'accel_noise': NOISE, 'ground_noise': NOISE},
+                       max_force=DEFAULT_MAX_FORCE)
+    return simulate_delay_profile(
+        setup.building, T, episode_ground(setup.record, setup.pga_g, setup.duration, T),
+        law.design, DelayProfile.step(0.02, 0.024, 3.0), law, load_cell=load_cell,
+        noise=SensorNoise(sensors, 5),
+        estimator=DelayAwareEstimator(sensors, T, 0.02, max_l=law.law.max_l))
+
+
+def test_simulate_adaptive_on_accelerometers_feeds_the_filter_and_reads_the_noise(capsys):
+    """Before, the core engine dropped --feedback acceleration under a changing delay."""
+    output = run_json(capsys, 'simulate', *STEP, *SENSING, '--adaptive',
+                      '--max-design-delay', '0.04')
+    reference = accelerometer_reference()
+    np.testing.assert_allclose(output['drift_cm'],
+                               100 * np.max(np.abs(reference.result.drift), axis=0),
+                               rtol=1e-12)
+    assert [(s['sample'], s['new_delay']) for s in output['switches']] == [
+        (s.sample, s.new_delay) for s in reference.switches]
+    assert len(reference.switches) >= 1
+    state = run_json(capsys, 'simulate', *STEP, '--adaptive', '--max-design-delay', '0.04')
+    assert state['drift_cm'] != output['drift_cm']
+
+
+def test_run_adaptive_on_accelerometers_reads_the_sensors_in_the_nodes(capfd, tmp_path):
+    """The nodes: the estimator remapped onto the noisy sensors/ topics, told their noise.
+
+    Their estimates and design delays, sample by sample, are the core's with the same filter
+    and noise (the nodes' controller has the load cell: ``adaptive_load_cell``, by default).
+    Read off the noise-free topics instead, the estimates differ by up to a quarter of a
+    millisecond; the design delays, on the estimator's grid, and the peaks, before the step,
+    would not tell.
+    """
+    pytest.importorskip('rclpy')
+    nodes = run_json(capfd, 'run', *STEP, *SENSING, '--adaptive', '--max-design-delay', '0.04',
+                     '--output-dir', str(tmp_path / 'run'))
+    assert nodes['reason'] == 'completed' and nodes['samples'] == 2000
+    reference = accelerometer_reference(load_cell=True)
+    with open(tmp_path / 'run' / 'histories.csv', newline='') as stream:
+        rows = list(csv.reader(stream))
+    designed, estimate = (np.array([float(row[rows[0].index(name)] or np.nan)
+                                    for row in rows[1:]])
+                          for name in ('design_delay_s', 'estimate_s'))
+    known = np.isfinite(estimate)
+    assert known[:1900].all()  # the last few may come after the episode's end
+    np.testing.assert_allclose(estimate[known], reference.estimate[known], rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(designed[known], reference.design_delay[known])
+    assert len(reference.switches) >= 1
+    np.testing.assert_allclose(nodes['drift_cm'],
+                               100 * np.max(np.abs(reference.result.drift), axis=0),
+                               rtol=1e-9)
+
+
+def test_a_changing_delay_on_the_core_engine_needs_the_ground_sensor(capsys):
+    assert main(['simulate', *STEP, '--feedback', 'acceleration', '--no-ground-sensor',
+                 '--adaptive']) == 2
+    assert '--no-ground-sensor: the core engine runs a changing delay' in (
+        capsys.readouterr().err)

@@ -8,7 +8,10 @@ core engine (``simulate``) runs
 estimate against the truth: ``--csv`` writes its history (time, actual delay, design delay,
 estimate, confidence), ``--plot`` adds a panel of the delays.  The ROS engine
 (``run``, ``simulate --engine ros``) gives them to the nodes: the controller's ``adaptive``
-and the delay node's ``drift`` parameters.
+and the delay node's ``drift`` parameters.  With ``--feedback acceleration`` the law is fed
+the delay-aware Kalman filter's estimate in both engines, and the adaptive controller's delay
+estimator reads the same noisy accelerometers, told their noise (in the nodes, remapped onto
+the plant's ``sensors/`` topics: :data:`SENSED`).
 """
 
 import argparse
@@ -18,7 +21,9 @@ import numpy as np
 from ..core.adaptive import adaptive_law
 from ..core.adaptive_simulation import simulate_delay_profile
 from ..core.delay_profile import DelayProfile, DelayProfileError
+from ..core.estimator import DelayAwareEstimator
 from ..core.lqr import design_gain
+from ..core.sensors import SensorNoise
 from ..experiments import setup_ground
 from .common import CliError, seconds, write_csv
 
@@ -27,6 +32,10 @@ PROFILES = {'constant': 1, 'step': 3, 'ramp': 4}
 HISTORY_HEADER = ['time_s', 'actual_delay_s', 'design_delay_s', 'estimate_s', 'confidence']
 LARGEST_FACTOR = 1.5
 """Default ``--max-design-delay``: this times the largest delay of the profile and design."""
+SENSED = {'controller': {'floor_acceleration': 'sensors/floor_acceleration',
+                         'ground_acceleration': 'sensors/ground_acceleration'}}
+"""The nodes' remapping of the adaptive controller's delay estimator onto the plant's noisy
+accelerometers, those its filter reads (acceleration feedback)."""
 
 
 def delay_profile(text):
@@ -98,8 +107,12 @@ def largest_design_delay(args, setup, profile):
                10 * setup.sample_period)
 
 
-def node_overrides(args, setup):
-    """Return the nodes' parameters of the options (controller adaptive, delay drift)."""
+def node_overrides(args, setup, sensing=None):
+    """Return the nodes' parameters of the options (controller adaptive, delay drift).
+
+    ``sensing`` (acceleration feedback): the adaptive controller's estimator is told the
+    sensors' noise.
+    """
     profile = profile_of(args, setup)
     delay = {'delay': profile.initial}
     if profile.initial != profile.final:
@@ -111,21 +124,45 @@ def node_overrides(args, setup):
     controller = {'max_design_delay': largest}
     if args.adaptive:
         controller['adaptive'] = True
+        if sensing is not None and sensing.noise:
+            controller.update(adaptive_accel_noise=sensing.noise,
+                              adaptive_ground_noise=sensing.noise)
     return {'controller': controller, 'delay': delay}
 
 
-def simulate_changing(args, setup):
-    """Run the core engine under the options' profile; return the AdaptiveRun."""
+def node_remap(args, sensing):
+    """Return the nodes' remappings of the options: :data:`SENSED` if adaptive on sensors."""
+    return SENSED if args.adaptive and sensing is not None else None
+
+
+def simulate_changing(args, setup, sensing=None):
+    """Run the core engine under the options' profile; return the AdaptiveRun.
+
+    ``sensing`` (acceleration feedback, a :class:`..sensing.Sensing`): the law is fed the
+    delay-aware Kalman filter's estimate from those sensors, and the adaptive law's estimator
+    reads the same noisy readings, told their noise.
+    """
     profile = profile_of(args, setup)
     building, period = setup.building, setup.sample_period
+    if sensing is not None and not sensing.ground:
+        raise CliError('--no-ground-sensor: the core engine runs a changing delay on every '
+                       'floor and the ground accelerometer; drop it, or give --engine ros')
     design = design_gain(building, period, setup.Q, setup.R, setup.design_delay, args.method)
-    law = None
+    law, options = None, {}
     if args.adaptive:
+        noise = sensing.noise if sensing is not None else 0.0
         law = adaptive_law(building, period, setup.Q, setup.R, setup.design_delay,
-                           largest_design_delay(args, setup, profile))
+                           largest_design_delay(args, setup, profile),
+                           estimator={'accel_noise': noise, 'ground_noise': noise} if noise
+                           else None)
         design = law.design
+    if sensing is not None:
+        sensors = sensing.sensors(building)
+        options = {'noise': SensorNoise(sensors, sensing.seed),
+                   'estimator': DelayAwareEstimator(sensors, period, design.delay,
+                                                    max_l=law.law.max_l if law else 0)}
     return simulate_delay_profile(building, period, setup_ground(setup), design, profile, law,
-                                  setup.force_limit)
+                                  setup.force_limit, **options)
 
 
 def write_history(path, run):

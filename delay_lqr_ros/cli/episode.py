@@ -54,12 +54,13 @@ def simulate(args, setup):
         raise CliError('--csv: the delay history of the core engine, with --delay-profile or '
                        '--adaptive')
     if args.engine == 'ros':
-        overrides = adaptive.node_overrides(args, setup) if changing else None
+        overrides = adaptive.node_overrides(args, setup, sensing) if changing else None
         with _episode_bar(args, setup) as options:
             result = episode_run(setup, not args.no_control, args.method, 'ros', sensing,
-                                 overrides=overrides, **options)
+                                 overrides=overrides, remap=adaptive.node_remap(args, sensing),
+                                 **options)
     elif changing:
-        delays = adaptive.simulate_changing(args, setup)
+        delays = adaptive.simulate_changing(args, setup, sensing)
         result = delays.result
         if args.csv:
             adaptive.write_history(args.csv, delays)
@@ -123,11 +124,12 @@ def run(args, setup):
     overrides = {'plant': {name: plant[name] for name in REALTIME_PLANT_PARAMETERS
                            if name in plant}, 'recorder': {'overwrite': args.overwrite}}
     if adaptive.wanted(args):
-        overrides.update(adaptive.node_overrides(args, setup))
+        overrides.update(adaptive.node_overrides(args, setup, sensing))
     with _episode_bar(args, setup) as options:
         result = episode_run(setup, not args.no_control, args.method, 'ros', sensing,
                              output_dir=output_dir, mode=mode, timeout=timeout,
-                             overrides=overrides, **options)
+                             overrides=overrides, remap=adaptive.node_remap(args, sensing),
+                             **options)
     applied = _applied_force(result, setup.force_limit)
     output = {**peaks_json(result.peaks()), 'applied_force_N': applied,
               'samples': result.samples, 'reason': result.reason,
