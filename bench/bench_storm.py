@@ -2,7 +2,11 @@
 
 Runs the paper's El Centro episode in real time in one process (``harness.Episode``; T = 2 ms
 and 4000 samples by default), then the storms again with the four nodes as processes
-(``--no-processes`` leaves them out), and prints one row a run, side by side:
+(``--no-processes`` leaves them out), and prints one row a run, side by side.  The quiet and
+stormed runs have design delay = actual delay = ``--delay`` (0.199 s = 100 T - 1 ms, as
+``bench_realtime.py``: a real-time loop's delay is at least its latency, docs/realtime.md, so
+a rig picks lambda above it; ``--delay 0`` runs the paper's set-up as it is, whose design for
+no delay meets the loop's latency unmatched):
 
 - ``quiet``: no storm, no design (the reference of the others, measured in the same minutes);
 - ``storm invalid`` / ``storm valid``: ``bench/parameter_storm.py`` in a process of its own
@@ -25,7 +29,7 @@ real-time figures more than anything here.
 In four processes the storm goes to the controller's own process, as a rig's would; its
 figures come from the recorder's summary.
 
-    python bench/bench_storm.py [--samples N] [--sample-period T] [--rate R]
+    python bench/bench_storm.py [--samples N] [--sample-period T] [--delay S] [--rate R]
                                 [--design-delay S] [--runs storm,design] [--no-processes]
                                 [--domain-id ID]
 """
@@ -156,6 +160,8 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--samples', type=int, default=4000, help='episode samples (4000)')
     parser.add_argument('--sample-period', type=float, default=None, help='T [s] (0.002)')
+    parser.add_argument('--delay', type=float, default=0.199,
+                        help='design delay = delay of the quiet and stormed runs, s (0.199)')
     parser.add_argument('--rate', type=float, default=200.0, help='storm requests a second')
     parser.add_argument('--design-delay', type=float, default=1.0,
                         help='design delay = delay of the design runs, s (1.0)')
@@ -167,7 +173,8 @@ def main():
     use_domain(args.domain_id)
     base = load_setup()
     period = args.sample_period or base.sample_period
-    setup = base.with_changes(sample_period=period, duration=args.samples * period)
+    setup = base.with_changes(sample_period=period, duration=args.samples * period,
+                              design_delay=args.delay, delay=args.delay)
     storms = [(f'storm {kind}, {args.rate:g}/s', {'storm': kind, 'rate': args.rate})
               for kind in ('invalid', 'valid')] if 'storm' in args.runs else []
     runs = [('quiet', {}), *storms]
@@ -198,8 +205,8 @@ def main():
                          '' if storm is None else
                          f"{storm['sent']} / {storm['answered']} / {storm['accepted']}",
                          '' if storm is None else str(storm['during']), figures['reason']])
-    print(f'real time, T = {period * 1e3:g} ms, {args.samples} samples, '
-          f'{os.cpu_count()} cores')
+    print(f'real time, T = {period * 1e3:g} ms, {args.samples} samples, design delay = delay '
+          f'= {args.delay:g} s (the quiet and stormed runs), {os.cpu_count()} cores')
     print_table(rows, ['run', 'load', 'late', 'missed ticks', 'watchdog events (samples)',
                        'peak drift [m]', 'of quiet', 'requests sent / answered / accepted',
                        'answered during the episode', 'end'])
