@@ -91,9 +91,8 @@ def test_run_adaptive_in_the_nodes_gives_the_core_engines_peaks(capfd, tmp_path,
     recorded = np.array(rows[1:], dtype=float)[:, -4:]
     estimated = np.isfinite(recorded[:, 2])
     assert estimated[:1900].all()  # the last few may come after the episode's end
-    # The core engine's history, sample by sample (its estimator inline, without the
-    # applied force; the nodes' controller has the load cell, which the sub-period fit
-    # does not need here: the same estimates).
+    # The core engine's history, sample by sample (its estimator inline; both have the load
+    # cell).
     np.testing.assert_allclose(recorded[:, 0], reference[:, 1], rtol=0, atol=1e-9)
     np.testing.assert_array_equal(recorded[estimated, 1], reference[estimated, 2])
     np.testing.assert_allclose(recorded[estimated, 2], reference[estimated, 3], rtol=0,
@@ -129,8 +128,11 @@ NOISE = 0.0294
 SENSING = ['--feedback', 'acceleration', '--noise', str(NOISE), '--sensor-seed', '5']
 
 
-def accelerometer_reference(load_cell=False):
-    """Return the core's adaptive run of STEP on the noisy accelerometers (filter and noise)."""
+def accelerometer_reference():
+    """Return the core's adaptive run of STEP on the noisy accelerometers (filter and noise).
+
+    With the load cell, as the nodes' controller (``adaptive_load_cell``) and the core engine.
+    """
     setup = load_setup().with_changes(duration=4.0, design_delay=0.02, delay=0.02)
     T = setup.sample_period
     sensors = Sensors(setup.building, floor_rms=NOISE, ground_rms=NOISE)
@@ -139,7 +141,7 @@ def accelerometer_reference(load_cell=False):
                        max_force=DEFAULT_MAX_FORCE)
     return simulate_delay_profile(
         setup.building, T, episode_ground(setup.record, setup.pga_g, setup.duration, T),
-        law.design, DelayProfile.step(0.02, 0.024, 3.0), law, load_cell=load_cell,
+        law.design, DelayProfile.step(0.02, 0.024, 3.0), law, load_cell=True,
         noise=SensorNoise(sensors, 5),
         estimator=DelayAwareEstimator(sensors, T, 0.02, max_l=law.law.max_l))
 
@@ -163,7 +165,7 @@ def test_run_adaptive_on_accelerometers_reads_the_sensors_in_the_nodes(capfd, tm
     """The nodes: the estimator remapped onto the noisy sensors/ topics, told their noise.
 
     Their estimates and design delays, sample by sample, are the core's with the same filter
-    and noise (the nodes' controller has the load cell: ``adaptive_load_cell``, by default).
+    and noise.
     Read off the noise-free topics instead, the estimates differ by up to a quarter of a
     millisecond; the design delays, on the estimator's grid, and the peaks, before the step,
     would not tell.
@@ -172,7 +174,7 @@ def test_run_adaptive_on_accelerometers_reads_the_sensors_in_the_nodes(capfd, tm
     nodes = run_json(capfd, 'run', *STEP, *SENSING, '--adaptive', '--max-design-delay', '0.04',
                      '--output-dir', str(tmp_path / 'run'))
     assert nodes['reason'] == 'completed' and nodes['samples'] == 2000
-    reference = accelerometer_reference(load_cell=True)
+    reference = accelerometer_reference()
     with open(tmp_path / 'run' / 'histories.csv', newline='') as stream:
         rows = list(csv.reader(stream))
     designed, estimate = (np.array([float(row[rows[0].index(name)] or np.nan)

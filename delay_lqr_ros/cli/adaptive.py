@@ -161,8 +161,9 @@ def simulate_changing(args, setup, sensing=None):
         options = {'noise': SensorNoise(sensors, sensing.seed),
                    'estimator': DelayAwareEstimator(sensors, period, design.delay,
                                                     max_l=law.law.max_l if law else 0)}
+    # The load cell, as the nodes' controller has it by default (adaptive_load_cell).
     return simulate_delay_profile(building, period, setup_ground(setup), design, profile, law,
-                                  setup.force_limit, **options)
+                                  setup.force_limit, load_cell=law is not None, **options)
 
 
 def write_history(path, run):
