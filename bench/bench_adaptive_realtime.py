@@ -41,20 +41,18 @@ import numpy as np
 
 from bench_realtime import (
     domain_option, in_process, loop_cells, PATIENT_OVERRUN, print_table, use_domain)
-from delay_lqr_ros.sensing import merge_overrides
+from delay_lqr_ros.cli.adaptive import SENSED
+from delay_lqr_ros.core.estimator import DEFAULT_ACCEL_RMS
+from delay_lqr_ros.sensing import merge_overrides, Sensing
 
 
 LOSS_SEED = 7
 """Seed of the samples a run with lost samples loses."""
-ACCEL_RMS = 0.03 * 9.80665 / 10.0
-"""Accelerometer noise [m/s^2] of the acceleration-feedback runs: ``core.estimator``'s
-``DEFAULT_ACCEL_RMS`` (0.003 g), at which the adaptive mode meets its goals
-(docs/adaptive.md)."""
+ACCEL_RMS = DEFAULT_ACCEL_RMS
+"""Accelerometer noise [m/s^2] of the acceleration-feedback runs (0.003 g), at which the
+adaptive mode meets its goals (docs/adaptive.md)."""
 SENSOR_SEED = 5
 """Seed of the plant's sensor noise in the acceleration-feedback runs (and of the core's)."""
-SENSED = {'floor_acceleration': 'sensors/floor_acceleration',
-          'ground_acceleration': 'sensors/ground_acceleration'}
-"""The adaptive controller's remapping onto the plant's noisy accelerometers."""
 DESIGN_DELAY, STEPPED, LARGEST = 0.020, 0.024, 0.04
 
 
@@ -89,17 +87,18 @@ def losing(stepper, fraction, seed):
     return decided
 
 
-def feedback_nodes(feedback):
-    """Return ``(overrides, remap)`` of the nodes for ``feedback`` ('state': none)."""
+def feedback_nodes(feedback, setup):
+    """Return ``(overrides, remap)`` of the adaptive runs' nodes for ``feedback`` ('state': none).
+
+    As ``delay-lqr run --feedback acceleration --adaptive`` sets them: the sensing, the
+    estimator told the noise and remapped onto the sensors.
+    """
     if feedback == 'state':
         return {}, None
-    rms = ACCEL_RMS
-    return ({'plant': {'floor_accel_rms': [rms], 'ground_accel_rms': rms,
-                       'sensor_seed': SENSOR_SEED},
-             'controller': {'feedback': 'acceleration', 'ground_rms': rms,
-                            'measurement_covariance': [rms ** 2] * 3,
-                            'adaptive_accel_noise': rms}},
-            {'controller': SENSED})
+    nodes = Sensing(ACCEL_RMS, True, SENSOR_SEED).node_overrides(setup.building)
+    noise = {'controller': {'adaptive_accel_noise': ACCEL_RMS,
+                            'adaptive_ground_noise': ACCEL_RMS}}
+    return merge_overrides(nodes, noise), SENSED
 
 
 def core_switches(setup, feedback, step_at):
@@ -116,7 +115,8 @@ def core_switches(setup, feedback, step_at):
     ground = episode_ground(s.record, s.pga_g, s.duration, s.sample_period)
     noisy = feedback == 'acceleration'
     law = adaptive_law(s.building, s.sample_period, s.Q, s.R, DESIGN_DELAY, LARGEST,
-                       estimator={'accel_noise': ACCEL_RMS} if noisy else None,
+                       estimator={'accel_noise': ACCEL_RMS, 'ground_noise': ACCEL_RMS} if noisy
+                       else None,
                        max_force=DEFAULT_MAX_FORCE)
     options = {}
     if noisy:
@@ -205,7 +205,7 @@ def main():
           f'{os.cpu_count()} cores, {time.strftime("%Y-%m-%d", time.gmtime())}')
     rows = []
     for feedback in feedbacks:
-        nodes, remap = feedback_nodes(feedback)
+        nodes, remap = feedback_nodes(feedback, setup)
         on = '' if feedback == 'state' else f', {feedback} feedback'
         runs = [(f'fixed, constant {DESIGN_DELAY:g} s', {}, {}, 0.0),
                 (f'adaptive, constant {DESIGN_DELAY:g} s', adaptive, {}, 0.0),
