@@ -40,7 +40,8 @@ import time
 import numpy as np
 
 from bench_realtime import (
-    domain_option, in_process, loop_cells, PATIENT_OVERRUN, print_table, use_domain)
+    domain_option, feedback_option, in_process, loop_cells, PATIENT_OVERRUN, print_table,
+    use_domain)
 from delay_lqr_ros.cli.adaptive import SENSED
 from delay_lqr_ros.core.estimator import DEFAULT_ACCEL_RMS
 from delay_lqr_ros.sensing import merge_overrides, Sensing
@@ -182,15 +183,9 @@ def main():
     parser.add_argument('--lose', type=fractions, default=(0.05, 0.2),
                         help='fractions of the samples lost in the step runs added, comma-'
                              'separated (0.05,0.2; empty: none)')
-    parser.add_argument('--feedback', default='state', metavar='LIST',
-                        help="the controller's feedback in turn, comma-separated: state, "
-                             'acceleration (noisy accelerometers, the estimator on them too); '
-                             'default state')
+    feedback_option(parser, 'noisy accelerometers, the estimator on them too')
     domain_option(parser)
     args = parser.parse_args()
-    feedbacks = args.feedback.split(',')
-    if not set(feedbacks) <= {'state', 'acceleration'}:
-        parser.error(f'--feedback: expected state and/or acceleration, got {args.feedback!r}')
     use_domain(args.domain_id)
     from delay_lqr_ros.core.config import load_setup
 
@@ -204,7 +199,7 @@ def main():
     print(f'real-time mode, T = {1e3 * setup.sample_period:g} ms, {setup.n_samples} samples, '
           f'{os.cpu_count()} cores, {time.strftime("%Y-%m-%d", time.gmtime())}')
     rows = []
-    for feedback in feedbacks:
+    for feedback in args.feedback.split(','):
         nodes, remap = feedback_nodes(feedback, setup)
         on = '' if feedback == 'state' else f', {feedback} feedback'
         runs = [(f'fixed, constant {DESIGN_DELAY:g} s', {}, {}, 0.0),

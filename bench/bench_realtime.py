@@ -451,6 +451,23 @@ def domain_option(parser):
                         help='private ROS_DOMAIN_ID (default 120 + pid %% 100)')
 
 
+def feedback_option(parser, acceleration):
+    """Add ``--feedback``: the controller's feedbacks in turn (``acceleration``: what they read).
+
+    Its value stays the comma-separated text (``--against`` passes it on as it is).
+    """
+    parser.add_argument('--feedback', type=_feedbacks, default='state', metavar='LIST',
+                        help="the controller's feedback in turn, comma-separated: state, "
+                             f'acceleration ({acceleration}); default state')
+
+
+def _feedbacks(text):
+    """Return ``--feedback``'s text once each of its entries is state or acceleration."""
+    if not set(text.split(',')) <= {'state', 'acceleration'}:
+        raise argparse.ArgumentTypeError(f'expected state and/or acceleration, got {text!r}')
+    return text
+
+
 def use_domain(domain_id):
     """Keep the DDS of this process and of those it starts on loopback, in ``domain_id``."""
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
@@ -512,14 +529,9 @@ def main():
     parser.add_argument('--against', metavar='DIR', default=None,
                         help='first run the same episodes with the nodes of the source tree DIR '
                              '(the code before a change), side by side')
-    parser.add_argument('--feedback', default='state', metavar='LIST',
-                        help="the controller's feedback in turn, comma-separated: state, "
-                             "acceleration (the benchmark's noise on every accelerometer and "
-                             'the ground); default state')
+    feedback_option(parser, "the benchmark's noise on every accelerometer and the ground")
     parser.add_argument('--rows-only', action='store_true', help=argparse.SUPPRESS)
     args = parser.parse_args()
-    if not set(args.feedback.split(',')) <= {'state', 'acceleration'}:
-        parser.error(f'--feedback: expected state and/or acceleration, got {args.feedback!r}')
     options = {'cpu_affinity': args.cpu_affinity, 'realtime_priority': args.realtime_priority,
                'lock_memory': args.lock_memory}
     use_domain(args.domain_id)
