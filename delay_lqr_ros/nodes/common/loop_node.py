@@ -38,6 +38,7 @@ from .diagnostics import Health
 from .faults import GuardedPublisher, InputGuard
 from .parameters import ParameterSet
 from .params import AUTOSTART_SPEC
+from .polled import PolledInputs
 from .realtime_options import apply_options, OFF, REALTIME_OPTION_SPECS
 from .ros_args import check_overrides
 
@@ -47,7 +48,7 @@ SUCCESS = TransitionCallbackReturn.SUCCESS
 FAILURE = TransitionCallbackReturn.FAILURE
 
 
-class LoopNode(LifecycleNode):
+class LoopNode(PolledInputs, LifecycleNode):
     """A loop node: lifecycle transitions, input guard, counters, /diagnostics, episode end.
 
     Parameters
@@ -317,7 +318,7 @@ class LoopNode(LifecycleNode):
             self._ended.set_result(True)
 
     def _entities(self):
-        return [*self.publishers, *self.subscriptions, *self.timers]
+        return [*self.publishers, *self.all_subscriptions, *self.timers]
 
     def _destroy_entities(self):
         if self.readiness is not None:
@@ -325,7 +326,7 @@ class LoopNode(LifecycleNode):
         for entity in self._loop_entities or ():
             if entity in self.publishers:
                 self.destroy_publisher(entity)
-            elif entity in self.subscriptions:
+            elif entity in self.all_subscriptions:
                 self.destroy_subscription(entity)
             elif entity in self.timers:
                 self.destroy_timer(entity)

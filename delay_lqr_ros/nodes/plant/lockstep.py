@@ -57,8 +57,8 @@ class LockstepStepper(Stepper):
         """Publish sample 0."""
         self._publish_sample()
 
-    def take(self, msg):
-        """Take a force; complete sample k once the force answering Z(k) is in."""
+    def take(self, msg, arrived_ns=None):
+        """Take a force; complete sample k once the force answering Z(k) is in (by its stamp)."""
         topic = topics.APPLIED_FORCE
         guard = self._outputs.guard
         if len(self._forces) >= PENDING_LIMIT:

@@ -12,12 +12,11 @@ noise, on ``sensors/floor_acceleration`` and ``sensors/ground_acceleration`` (se
 publishes ``episode_end``. The plant never knows the actuator delay.
 
 Faults (see :mod:`..common.faults`): a force the plant cannot use (malformed, or one
-:mod:`.lockstep` refuses) is dropped and counted; in lockstep the plant
-then goes on waiting.  Peers not found within ``startup_timeout``, or
-(lockstep) no force answering a state within ``peer_timeout``, end the episode
-with reason 'startup_timeout' or 'peer_timeout' and a one-line ``error`` that
-says which peer.  ``episode_end`` carries the drops (``dropped``) and that
-``error``.
+:mod:`.lockstep` refuses) is dropped and counted; in lockstep the plant then goes on waiting
+(in real time it takes its forces in its ticks, :mod:`..common.polled`).  Peers not found
+within ``startup_timeout``, or (lockstep) no force answering a state within ``peer_timeout``,
+end the episode with reason 'startup_timeout' or 'peer_timeout' and a one-line ``error`` that
+says which peer.  ``episode_end`` carries the drops (``dropped``) and that ``error``.
 
 Lifecycle (see :mod:`..common.loop_node`): configure prepares the episode
 (the ground motion read, the stepper made); activate starts the start-up
@@ -73,8 +72,9 @@ class PlantNode(PeerStartup, LoopNode):
             arrivals=self.guarded_publisher(String, topics.ARRIVAL_LATENCIES, topics.LOOP_QOS))
         self.cleanup_loop()
         self.parameters(PLANT_SPECS, check_plant, self._configure)
-        self._force_sub = self.create_subscription(
-            JointState, topics.APPLIED_FORCE, self._on_force, topics.LOOP_QOS, raw=True)
+        self._force_sub = self.create_loop_input(  # real time: taken in the ticks
+            JointState, topics.APPLIED_FORCE, self._on_force, topics.LOOP_QOS,
+            polled=self._config.mode == REALTIME)
         self._peers = PlantPeers(self, self._outputs, self._force_sub,
                                  lambda: self._config.wait_for_recorder)
         self.get_logger().info(
@@ -150,9 +150,9 @@ class PlantNode(PeerStartup, LoopNode):
                 f'the episode runs {config.past_record:.6g} s past the end of its record: '
                 f'the ground is at rest for its last {config.past_record:.6g} s')
 
-    def _on_force(self, msg):
+    def _on_force(self, msg, arrived_ns=None):
         if self._running:
-            self._stepper.take(msg)
+            self._stepper.take(msg, arrived_ns)
         else:
             topic = topics.APPLIED_FORCE
             self.guard.drop(topic, 'outside_episode', f'{topic}: no episode running')

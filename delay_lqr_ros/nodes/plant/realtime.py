@@ -130,6 +130,7 @@ class RealtimeStepper(Stepper):
         """Time one tick of the rate check and the work of a sample (nothing published)."""
         ticks, work, wanted, cpu_before = self._check
         ticks.append(now_ns())
+        self._node.take_polled()
         begin = time.perf_counter_ns()
         zero = np.zeros(self._config.common.building.n_actuators)
         self._state_wire.encode(0, self._integrator.step(
@@ -163,9 +164,9 @@ class RealtimeStepper(Stepper):
         self._tick_timer = self._node.create_timer(
             config.common.sample_period, timer_callback(self._tick), clock=self._wall)
 
-    def take(self, msg):
-        """Take a force: it acts from now on."""
-        now = now_ns()
+    def take(self, msg, arrived_ns=None):
+        """Take a force: it acts from its arrival on (``arrived_ns``, else now)."""
+        now = now_ns() if arrived_ns is None else arrived_ns
         topic = topics.APPLIED_FORCE
         guard = self._outputs.guard
         if self._timeline is None:
@@ -225,6 +226,7 @@ class RealtimeStepper(Stepper):
 
     def _tick(self):
         """Complete every sample whose end has passed (more than one after a missed tick)."""
+        self._node.take_polled()
         now = now_ns()
         completed = 0
         timeline = self._timeline

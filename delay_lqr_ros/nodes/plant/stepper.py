@@ -122,8 +122,11 @@ class Stepper:
         """Start the episode."""
         raise NotImplementedError
 
-    def take(self, msg):
-        """Take an ``applied_force`` message (raw bytes) that arrived during the episode."""
+    def take(self, msg, arrived_ns=None):
+        """Take an ``applied_force`` message (raw bytes) that arrived during the episode.
+
+        ``arrived_ns``: when the middleware received it (a polled input), else now.
+        """
         raise NotImplementedError
 
     def finish(self):

@@ -25,12 +25,15 @@ from ...core.delay_history import delay_history
 class AdaptiveDelayChannel:
     """The recorder node's ``adaptive_delay`` subscription and its history (a mixin)."""
 
-    def _subscribe_adaptive_delay(self):
-        """Subscribe to ``adaptive_delay`` (after the readiness: no publisher is needed)."""
+    def _subscribe_adaptive_delay(self, polled):
+        """Subscribe to ``adaptive_delay`` (after the readiness: no publisher is needed).
+
+        ``polled`` as the loop topics (real time: see :mod:`..common.polled`).
+        """
         self._adaptive_delays = []
         self._subs.append(self._subscribe(
             JointState, topics.ADAPTIVE_DELAY, self._adaptive_delays.append, topics.LOOP_QOS,
-            raw=True, admit=self._admit_adaptive_delay, lazy=True))
+            raw=True, admit=self._admit_adaptive_delay, lazy=True, polled=polled))
 
     def _admit_adaptive_delay(self):
         if not self._active or len(self._adaptive_delays) >= self._flood_cap():

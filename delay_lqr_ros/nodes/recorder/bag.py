@@ -192,7 +192,7 @@ class BagRecorder:
         self._closed = False
 
     def subscribe(self, node, msg_type, topic, callback, qos, raw=False, admit=None,
-                  lazy=False):
+                  lazy=False, polled=False):
         """Create a subscription of ``node`` whose messages also go into the bag.
 
         Parameters
@@ -216,6 +216,9 @@ class BagRecorder:
         lazy : bool
             Add the topic to the bag with its first message (a topic that may have none,
             ``adaptive_delay``, leaves no trace then).
+        polled : bool
+            A subscription the node takes in its ticks (``create_polled_subscription`` of
+            :class:`..common.polled.PolledInputs`), not the executor.
 
         Returns
         -------
@@ -254,6 +257,9 @@ class BagRecorder:
             if len(pending) >= WRITE_EVERY:
                 self.flush()
             callback(data if raw else deserialize_message(data, msg_type))
+        if polled:
+            return node.create_polled_subscription(
+                msg_type, topic, lambda data, _received: receive(data), qos)
         return node.create_subscription(msg_type, topic, receive, qos, raw=True)
 
     @property

@@ -96,6 +96,7 @@ class EpisodeEnding:
             return
         if self._result is not None or self._end is not None:
             return
+        self.take_polled()   # the samples the plant announces may wait in the polled inputs
         self._plant_end = plant_end
         wall = Clock(clock_type=ClockType.SYSTEM_TIME)
         if self._config.mode == REALTIME:
@@ -121,10 +122,12 @@ class EpisodeEnding:
     def _on_grace(self):
         self._grace.cancel()
         self._graced = True
+        self.take_polled()
         self._try_finish()
 
     def _on_finish_timeout(self):
         self._finish_timer.cancel()
+        self.take_polled()
         self._try_finish(final=True)
 
     def _on_silence_check(self):
@@ -262,6 +265,7 @@ class EpisodeEnding:
             if self._answer is None or self._answer[0] is not None:
                 self._answer = (None, json.dumps(self._result.summary()))
         else:
+            self.take_polled()
             self._read_received()
             count = self._log.count()
             if self._answer is None or count >= self._answer[0] + max(1, self._answer[0] // 8):

@@ -99,16 +99,19 @@ class RecorderNode(AdaptiveDelayChannel, LoopChannels, EpisodeEnding, LoopNode):
         self.done = Future()
         """Completed with the EpisodeResult when the episode is recorded."""
         inputs = self._open_channels(n_stories, n_actuators, params.config.common.period_ns)
+        # In real time the loop topics are taken every POLL_PERIOD (see ..common.polled): a
+        # flood on one cannot hold up the executor that a one-process loop shares.
+        polled = params.config.mode == REALTIME
         self._subs = [
             self._subscribe(layout.msg_type, topic, self._receiver(channel), topics.LOOP_QOS,
-                            raw=True, admit=self._admitter(channel))
+                            raw=True, admit=self._admitter(channel), polled=polled)
             for topic, channel, layout, _ in inputs]
         self._subs.append(self._subscribe(
             String, topics.EPISODE_END, self._on_end, topics.LATCHED_QOS))
         self.readiness = Readiness(self, [
             (sub.topic_name, lambda sub=sub: sub.get_publisher_count() >= 1)
             for sub in self._subs])
-        self._subscribe_adaptive_delay()
+        self._subscribe_adaptive_delay(polled)
         self._subs.append(self.create_subscription(
             Empty, topics.PEAKS_REQUEST, self._on_request, topics.LOOP_QOS))
         self._latencies = {}
@@ -146,15 +149,19 @@ class RecorderNode(AdaptiveDelayChannel, LoopChannels, EpisodeEnding, LoopNode):
             self._no_bag = {BAG_DIR: f'not opened ({error})'}
             return None
 
-    def _subscribe(self, msg_type, topic, callback, qos, raw=False, admit=None, lazy=False):
+    def _subscribe(self, msg_type, topic, callback, qos, raw=False, admit=None, lazy=False,
+                   polled=False):
         if self._bag is not None:
             return self._bag.subscribe(self, msg_type, topic, callback, qos, raw=raw,
-                                       admit=admit, lazy=lazy)
+                                       admit=admit, lazy=lazy, polled=polled)
         if admit is not None:
             def receive(data, passed_on=callback):
                 if admit():
                     passed_on(data)
             callback = receive
+        if polled:
+            return self.create_polled_subscription(
+                msg_type, topic, lambda data, _received, receive=callback: receive(data), qos)
         return self.create_subscription(msg_type, topic, callback, qos, raw=raw)
 
     @property
