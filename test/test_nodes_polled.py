@@ -121,15 +121,15 @@ def test_one_take_takes_at_most_the_depth_and_counts_a_full_cache(pair):
 
 
 @pytest.mark.parametrize('mode, polled', [('realtime', True), ('lockstep', False)])
-def test_in_real_time_the_plant_and_recorder_poll_their_loop_inputs(mode, polled):
+def test_in_real_time_the_plant_delay_and_recorder_poll_their_loop_inputs(mode, polled):
     with Episode(load_setup().with_changes(duration=0.1), mode=mode,
                  use_sim_time=mode == 'lockstep') as episode:
-        plant, recorder = episode.plant, episode.recorder
-        spun = {*plant.subscriptions, *recorder.subscriptions}
-        loop_inputs = [plant._force_sub] + [
+        plant, delay, recorder = episode.plant, episode.delay, episode.recorder
+        spun = {*plant.subscriptions, *delay.subscriptions, *recorder.subscriptions}
+        loop_inputs = [plant._force_sub, delay._command_sub] + [
             sub for sub in recorder.all_subscriptions
             if sub.topic_name.rsplit('/', 1)[1] in topics.CHANNEL_TOPICS.values()]
-        assert len(loop_inputs) == 1 + len(topics.CHANNEL_TOPICS)
+        assert len(loop_inputs) == 2 + len(topics.CHANNEL_TOPICS)
         assert all((sub not in spun) == polled for sub in loop_inputs)
         # What the executor spins besides: the episode's end, services, the controller's state.
         assert {sub.topic_name.rsplit('/', 1)[1] for sub in episode.controller.subscriptions

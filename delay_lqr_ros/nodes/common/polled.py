@@ -13,10 +13,10 @@ which the executors read to find what to spin), and :meth:`PolledInputs.take_pol
 what it holds: at most its depth at a time, so that one call's work is bounded whatever
 arrives.  A call that finds the depth full counts a drop ``cache_full`` in the node's input
 guard: older messages may then have been overwritten in the middleware unread, which no
-middleware event counts (a count of such calls, not of the messages).  A timer
-every :data:`POLL_PERIOD` takes them too, so that nothing waits unseen while the node's own
-ticks do not run (before and after an episode).  Each message comes with the instant the
-middleware received it (``received_timestamp``, the system clock, as
+middleware event counts (a count of such calls, not of the messages).  A timer every
+:data:`POLL_PERIOD` (or the period the node asks) takes them too, so that nothing waits unseen
+while the node's own ticks do not run (before and after an episode).  Each message comes with
+the instant the middleware received it (``received_timestamp``, the system clock, as
 :func:`.wall_clock.now_ns`): a message taken late still says when it arrived.
 """
 
@@ -51,7 +51,7 @@ class PolledInputs:
         """Every subscription of the node, the polled ones included."""
         return list(super().subscriptions)
 
-    def create_polled_subscription(self, msg_type, topic, callback, qos):
+    def create_polled_subscription(self, msg_type, topic, callback, qos, period=POLL_PERIOD):
         """Create a raw subscription that :meth:`take_polled` takes, never an executor.
 
         Parameters
@@ -64,6 +64,8 @@ class PolledInputs:
             system clock] the middleware received it.
         qos : rclpy.qos.QoSProfile
             Its depth bounds what one call of :meth:`take_polled` takes from it.
+        period : float
+            Period [s] of the node's poll timer, made with its first polled subscription.
 
         Returns
         -------
@@ -73,16 +75,16 @@ class PolledInputs:
         self._polled[subscription] = (topic, callback, qos.depth)
         if self._poll_timer is None:
             self._poll_timer = self.create_timer(
-                POLL_PERIOD, timer_callback(self.take_polled), clock=wall_clock())
+                period, timer_callback(self.take_polled), clock=wall_clock())
         return subscription
 
-    def create_loop_input(self, msg_type, topic, callback, qos, polled):
+    def create_loop_input(self, msg_type, topic, callback, qos, polled, period=POLL_PERIOD):
         """Create a raw subscription, polled (:meth:`create_polled_subscription`) or spun.
 
         ``callback(data, received_ns)`` when polled, ``callback(data)`` when spun.
         """
         if polled:
-            return self.create_polled_subscription(msg_type, topic, callback, qos)
+            return self.create_polled_subscription(msg_type, topic, callback, qos, period)
         return self.create_subscription(msg_type, topic, callback, qos, raw=True)
 
     def take_polled(self):

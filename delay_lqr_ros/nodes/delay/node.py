@@ -9,26 +9,24 @@ stamp), so a shorter delay set mid-run cannot make a force overtake an earlier o
 
 Lockstep sim time: the force is forwarded at once; the plant switches to it at the instant its
 stamp says.  A change of ``delay`` applies to the commands received from then on.  A drift
-(``drift: step|ramp``, see :mod:`.drift`) moves the delay to ``drift_delay`` during the episode,
-by the command's stamp.
+(``drift: step|ramp``, :mod:`.drift`) moves the delay to ``drift_delay``, by the command's stamp.
 
-A command it cannot use (undecodable, malformed, a repeated or earlier
-stamp, a stamp out of window; see :mod:`..common.faults`) is dropped and counted, so
-the forces it forwards are stamped in order and finite.  The window: in
-lockstep within one period of the last command's stamp (commands follow the
-states, one period apart), in real time within [now - 10 s, now + T] of its
-clock.  A force beyond the actuator capacity ``max_force`` is clipped to it
-and forwarded (counted as ``clipped``): a dropped command would stall a
-lockstep loop, a clipped one acts as a saturated actuator would.
+A command it cannot use (undecodable, malformed, a repeated or earlier stamp, a stamp out of
+window; see :mod:`..common.faults`) is dropped and counted, so the forces it forwards are
+stamped in order and finite.  The window: in lockstep within one period of the last command's
+stamp (commands follow the states, one period apart), in real time within [now - 10 s, now +
+T] of its clock.  A force beyond the actuator capacity ``max_force`` is clipped to it and
+forwarded (counted as ``clipped``): a dropped command would stall a lockstep loop, a clipped
+one acts as a saturated actuator would.
 
-Real-time mode (``mode: realtime``): the node holds each command until kT +
-lambda of ROS time (the system clock), on a timer re-armed for the next
-release, and then publishes it stamped with the instant it really released
-it.  A command that arrives after its release time (a loop slower than
-lambda) goes at once, unless it is more than ``stale_tolerance`` late: it is
-then dropped as ``'late'``, never applied.  At most max_delay / T +
-``core.realtime_schedule.RELEASE_MARGIN`` commands wait; a command beyond that
-is dropped and counted (``'queue_full'``).
+Real-time mode (``mode: realtime``): the node takes its commands every T and before each
+release (:mod:`..common.polled`: a flood cannot queue ahead of the loop), holds each until kT
++ lambda of ROS time (the system clock), on a timer re-armed for the next release, and then
+publishes it stamped with the instant it really released it.  A command taken after its release
+time (a loop slower than lambda, or lambda below T and the loop's latency) goes at once, unless
+it arrived more than ``stale_tolerance`` late: it is then dropped as ``'late'``, never applied.
+At most max_delay / T + ``core.realtime_schedule.RELEASE_MARGIN`` commands wait; a command
+beyond that is dropped and counted (``'queue_full'``).
 
 Lifecycle (see :mod:`..common.loop_node`): while inactive the node forwards
 nothing; a command then is dropped and counted as ``inactive`` (a lockstep
@@ -98,8 +96,9 @@ class DelayNode(LoopNode):
                             f'{peak:g} N beyond max_force = {limit:g} N')
             return wire.encode(stamp, within)
         self._read, self._clipped = read_forwarded, clipped
-        self._command_sub = self.create_subscription(
-            JointState, topics.ACTUATOR_COMMAND, self._on_command, topics.LOOP_QOS, raw=True)
+        self._command_sub = self.create_loop_input(
+            JointState, topics.ACTUATOR_COMMAND, self._on_command, topics.LOOP_QOS,
+            polled=self._queue is not None, period=self._config.common.sample_period)
         self.readiness = Readiness(self, (
             (topics.ACTUATOR_COMMAND, lambda: self._command_sub.get_publisher_count() >= 1),
             (topics.APPLIED_FORCE,
@@ -129,13 +128,13 @@ class DelayNode(LoopNode):
         delay_periods, delay_lead = decompose_delay(config.delay, config.common.sample_period)
         self.get_logger().info(f'delay {config.delay:g} s = {delay_periods} T - {delay_lead:g} s')
 
-    def _on_command(self, data):
+    def _on_command(self, data, arrived_ns=None):
         if not self.active:
             topic = topics.ACTUATOR_COMMAND
             self.guard.drop(topic, 'inactive', f'{topic}: the delay node is inactive')
             return
-        if self._queue is not None:
-            now, config = now_ns(), self._config
+        if self._queue is not None:  # polled: judged at its arrival
+            now, config = arrived_ns, self._config
             command = self.guard.read(
                 topics.ACTUATOR_COMMAND, self._read, data,
                 window=realtime_window(now, config.common.period_ns),
@@ -174,6 +173,7 @@ class DelayNode(LoopNode):
 
     def _release(self):
         """Publish every command whose release time has come, stamped with the release instant."""
+        self.take_polled()
         now = now_ns()
         for forwarded in self._queue.due(now):
             out_ns = now if self._last_ns is None else max(now, self._last_ns)
