@@ -247,26 +247,35 @@ def test_the_delay_nodes_queue_full_drops_reach_the_recorders_summary():
         counted['queue_full'])
 
 
-def test_the_flood_tables_of_the_docs_are_those_the_benchmark_prints():
-    spec = importlib.util.spec_from_file_location('bench_floods',
-                                                  ROOT / 'bench' / 'bench_floods.py')
+def bench_script(name):
+    """Return the module of bench/``name``.py (its imports of the other scripts found)."""
+    spec = importlib.util.spec_from_file_location(name, ROOT / 'bench' / f'{name}.py')
     sys.path.insert(0, str(ROOT / 'bench'))
     try:
-        bench = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(bench)
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
     finally:
         sys.path.remove(str(ROOT / 'bench'))
+    return module
+
+
+def test_the_flood_tables_of_the_docs_are_those_the_benchmark_prints():
+    bench = bench_script('bench_floods')
     text = (ROOT / 'docs' / 'realtime.md').read_text()
     section = text.split('\n## Floods and strangers on the loop', 1)[1].split('\n## ', 1)[0]
     headers = [line for line in section.splitlines()
                if line.split(' | ')[0] in ('| message', '| run')]
-    # The guard's table, then the floods' on a shared machine and on a quiet one.
+    # The guard's table, then the floods' on a shared machine, on a quiet one, and on a quiet
+    # one with the polled inputs.
     assert headers == ['| ' + ' | '.join(bench.GUARD_HEADER) + ' |'] + [
-        '| ' + ' | '.join(bench.FLOOD_HEADER) + ' |'] * 2
+        '| ' + ' | '.join(bench.FLOOD_HEADER) + ' |'] * 3
     floods = {line.split(' | ')[1] for line in section.splitlines()
               if line.startswith('| one process') or line.startswith('| four processes')}
     assert floods and floods - {'none'} <= set(bench.DEFAULT_FLOODS)
     assert 'measured on a shared machine' in section and 'On a quiet machine' in section
+    polled = section.split('\n### Polled inputs', 1)[1]
+    assert '| ' + ' | '.join(bench_script('bench_polled').HEADER) + ' |' in polled.splitlines()
+    assert '| ' + ' | '.join(bench.FLOOD_HEADER) + ' |' in polled.splitlines()
 
 
 def test_a_lockstep_plant_waiting_for_its_force_reports_a_stale_peer_at_error():
