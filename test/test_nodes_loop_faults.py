@@ -195,10 +195,11 @@ def test_the_summary_reports_the_force_that_acted_after_the_clip_to_max_force():
     assert result.summary()['applied_force_N'] == DEFAULT_MAX_FORCE
 
 
-def test_a_second_publisher_on_a_loop_topic_is_reported_at_error():
+@pytest.mark.parametrize('mode', ['lockstep', 'realtime'])   # real time: a polled input
+def test_a_second_publisher_on_a_loop_topic_is_reported_at_error(mode):
     setup = load_setup().with_changes(duration=3.0)
     statuses = {}
-    with Episode(setup) as episode:
+    with Episode(setup, mode=mode) as episode:
         watch_diagnostics(episode, statuses)
         intruder = Node('intruder', context=episode.context, namespace=episode.namespace)
         intruder.create_publisher(JointState, topics.ACTUATOR_COMMAND, topics.LOOP_QOS)

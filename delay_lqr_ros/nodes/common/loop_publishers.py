@@ -41,7 +41,8 @@ def extra_publishers(node):
         ``{topic: [fully qualified name of each publisher's node, ...]}`` (sorted).
     """
     found = {}
-    for subscription in node.subscriptions:
+    # A LoopNode's polled inputs are not among the subscriptions the executor spins.
+    for subscription in getattr(node, 'all_subscriptions', node.subscriptions):
         resolved = subscription.topic_name
         topic = resolved.rsplit('/', 1)[-1]
         if topic not in LOOP_TOPICS or topic in found:

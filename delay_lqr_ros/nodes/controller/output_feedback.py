@@ -104,7 +104,7 @@ class OutputFeedback:
     def _drop_sensors(self):
         """Destroy the sensor subscriptions (those a cleanup has not destroyed already)."""
         for sub in self._sensor_subs:
-            if sub in self.subscriptions:
+            if sub in self.all_subscriptions:
                 self.destroy_subscription(sub)
         self._sensor_subs = ()
 
