@@ -30,6 +30,7 @@ from delay_lqr_ros.harness import Episode  # noqa: E402
 from delay_lqr_ros.nodes.common import diagnostics  # noqa: E402
 from delay_lqr_ros.nodes.common.params import DEFAULT_MAX_FORCE  # noqa: E402
 from delay_lqr_ros.nodes.common.faults import PeerTimeoutError, PERSISTENT_FAILURE  # noqa: E402
+from delay_lqr_ros.nodes.common.loop_publishers import GID_IN_MESSAGE_INFO  # noqa: E402
 from delay_lqr_ros.nodes.plant.node import PlantNode  # noqa: E402
 from delay_lqr_ros.nodes.transport import topics, wire  # noqa: E402
 from delay_lqr_ros.nodes.transport.messages import force_message  # noqa: E402
@@ -105,13 +106,20 @@ class Sender(Node):
     """On each of ``count`` states from the 100th on, publishes ``messages(stamp)``.
 
     ``messages(stamp_ns)`` gives ``(topic, JointState)`` pairs; ``stamp_ns`` is the state's
-    stamp, kT of ROS time (a real-time state is stamped with its sample's instant).
+    stamp, kT of ROS time (a real-time state is stamped with its sample's instant).  With
+    ``as_loop`` each topic is published by a node under the name of the loop's own publisher
+    of it (``controller``, ``delay``): its messages then meet the guard, where a stranger's are
+    refused first (in real time on Kilted, :class:`..loop_publishers.PublisherCheck`).
     """
 
-    def __init__(self, episode, count, messages):
+    def __init__(self, episode, count, messages, as_loop=False):
         super().__init__('sender', context=episode.context, namespace=episode.namespace)
-        self._pubs = {topic: self.create_publisher(JointState, topic, topics.LOOP_QOS)
-                      for topic in (topics.ACTUATOR_COMMAND, topics.APPLIED_FORCE)}
+        sent = (topics.ACTUATOR_COMMAND, topics.APPLIED_FORCE)
+        publishers = {topic: episode.add_node(Node(
+            topics.LOOP_PUBLISHER[topic], context=episode.context,
+            namespace=episode.namespace)) if as_loop else self for topic in sent}
+        self._pubs = {topic: publishers[topic].create_publisher(JointState, topic, topics.LOOP_QOS)
+                      for topic in sent}
         self.create_subscription(JointState, topics.STATE, self._on_state, topics.LOOP_QOS,
                                  raw=True)
         self._states, self._count, self._messages = 0, count, messages
@@ -137,7 +145,7 @@ def test_a_command_older_than_lambda_plus_the_tolerance_is_refused_and_counted()
 
     with Episode(setup, mode='realtime',
                  overrides={'plant': tolerant, 'delay': tolerant}) as episode:
-        episode.add_node(Sender(episode, count, too_old))
+        episode.add_node(Sender(episode, count, too_old, as_loop=True))
         assert episode.spin_until(episode.plant.done.done, timeout=60.0)
         end = episode.plant.done.result()
         delay_drops, plant_drops = episode.delay.dropped, episode.plant.dropped
@@ -147,6 +155,29 @@ def test_a_command_older_than_lambda_plus_the_tolerance_is_refused_and_counted()
     assert plant_drops[topics.APPLIED_FORCE]['late'] >= count
     # Never applied: the controller's own commands stay within its max_force, 50 kN.
     assert end['peak_received_force_N'] <= 50e3
+
+
+@pytest.mark.skipif(not GID_IN_MESSAGE_INFO, reason="this rclpy's message info has no "
+                    "publisher_gid (Jazzy): a stranger's messages meet the guard as the loop's")
+def test_in_real_time_a_strangers_forces_are_refused_by_their_publisher_and_counted():
+    count = 10
+    setup = load_setup().with_changes(duration=1.0, design_delay=0.02, delay=0.02)
+
+    def released_now(stamp):
+        """Return a force the guard alone would take: finite, within capacity, released now."""
+        return [(topics.APPLIED_FORCE, force_message(time.time_ns(), np.array([1e3])))]
+
+    with Episode(setup, mode='realtime') as episode:
+        episode.add_node(Sender(episode, count, released_now))
+        assert episode.spin_until(episode.recorder.done.done, timeout=60.0)
+        end = episode.plant.done.result()
+        summary = episode.recorder.done.result().summary()
+        plant_drops = episode.plant.dropped
+    assert end['reason'] == 'completed'
+    # Each of the stranger's forces, before the guard: none reached the structure.
+    assert plant_drops[topics.APPLIED_FORCE]['stranger'] == count
+    assert summary['dropped']['recorder'][topics.APPLIED_FORCE]['stranger'] == count
+    assert summary['dropped']['plant'][topics.APPLIED_FORCE]['stranger'] == count
 
 
 def test_a_failed_publish_is_counted_and_one_that_persists_ends_the_episode(monkeypatch):
@@ -186,7 +217,7 @@ def test_the_summary_reports_the_force_that_acted_after_the_clip_to_max_force():
     # releases for that sample is stamped with the instant of release, after this one, and a
     # late one stamped before it and arriving after it is out of order (dropped).
     with Episode(setup, mode='realtime') as episode:
-        episode.add_node(Sender(episode, 1, beyond_capacity))
+        episode.add_node(Sender(episode, 1, beyond_capacity, as_loop=True))
         result = episode.run(timeout=60.0)
         clipped = episode.plant.clipped
     assert result.reason == 'completed' and clipped == {topics.APPLIED_FORCE: 1}
@@ -235,7 +266,7 @@ def test_the_delay_nodes_queue_full_drops_reach_the_recorders_summary():
     setup = load_setup().with_changes(duration=2.0, design_delay=0.02, delay=0.02)
     overrides = {'delay': {'max_delay': 0.1}}   # 50 + 50 commands wait at most
     with Episode(setup, mode='realtime', overrides=overrides) as episode:
-        episode.add_node(Sender(episode, 1, lambda now: [
+        episode.add_node(Sender(episode, 1, as_loop=True, messages=lambda now: [
             (topics.ACTUATOR_COMMAND, force_message(now + i, np.array([1.0])))
             for i in range(150)]))
         assert episode.spin_until(episode.recorder.done.done, timeout=60.0)

@@ -21,7 +21,9 @@ the instant the middleware received it (``received_timestamp``, the system clock
 """
 
 from .executor import timer_callback
+from .loop_publishers import PublisherCheck
 from .wall_clock import wall_clock
+from ..transport import topics
 
 POLL_PERIOD = 0.005
 """Period [s] of the wall-clock timer that takes the polled inputs besides the node's ticks."""
@@ -61,7 +63,9 @@ class PolledInputs:
         topic : str
         callback : callable
             ``callback(data, received_ns)``: the serialized message and the instant [ns, the
-            system clock] the middleware received it.
+            system clock] the middleware received it.  On a loop topic a message of another
+            publisher than the loop's is dropped as ``stranger`` instead, where the message
+            says who published it (:class:`.loop_publishers.PublisherCheck`).
         qos : rclpy.qos.QoSProfile
             Its depth bounds what one call of :meth:`take_polled` takes from it.
         period : float
@@ -72,7 +76,9 @@ class PolledInputs:
         rclpy.subscription.Subscription
         """
         subscription = self.create_subscription(msg_type, topic, callback, qos, raw=True)
-        self._polled[subscription] = (topic, callback, qos.depth)
+        peer = topics.LOOP_PUBLISHER.get(topic)
+        check = PublisherCheck(self, subscription.topic_name, peer) if peer else None
+        self._polled[subscription] = (topic, callback, qos.depth, check)
         if self._poll_timer is None:
             self._poll_timer = self.create_timer(
                 period, timer_callback(self.take_polled), clock=wall_clock())
@@ -90,7 +96,7 @@ class PolledInputs:
     def take_polled(self):
         """Take what every polled subscription holds, at most its depth each; return how many."""
         taken = 0
-        for subscription, (topic, callback, depth) in list(self._polled.items()):
+        for subscription, (topic, callback, depth, check) in list(self._polled.items()):
             take, msg_type = subscription.handle.take_message, subscription.msg_type
             count = 0
             while count < depth and subscription in self._polled:
@@ -98,7 +104,12 @@ class PolledInputs:
                 if message is None:
                     break
                 count += 1
-                callback(message[0], message[1]['received_timestamp'])
+                info = message[1]
+                if check is not None and check.refuses(info.get('publisher_gid')):
+                    self.guard.drop(topic, 'stranger', f'{topic}: from another publisher than '
+                                    f"the loop's {check.peer}")
+                    continue
+                callback(message[0], info['received_timestamp'])
             if count == depth:
                 self.guard.drop(topic, 'cache_full', f'{topic}: {depth} messages waited at once, '
                                 'its depth: older ones may have been overwritten unread')

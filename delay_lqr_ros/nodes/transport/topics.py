@@ -32,6 +32,11 @@ ADAPTIVE_DELAY = 'adaptive_delay'
 """The adaptive controller's estimate, confidence and design delay of each sample (JointState
 positions named as :data:`..transport.messages.ADAPTIVE_DELAY_NAMES`); ``adaptive: true`` only."""
 
+LOOP_PUBLISHER = {STATE: 'plant', FLOOR_ACCELERATION: 'plant', GROUND_ACCELERATION: 'plant',
+                  ACTUATOR_COMMAND: 'controller', APPLIED_FORCE: 'delay',
+                  ADAPTIVE_DELAY: 'controller'}
+"""The node that publishes each loop topic (its name, in the loop's namespace)."""
+
 CHANNEL_TOPICS = {'state': STATE, 'accel': FLOOR_ACCELERATION, 'ground': GROUND_ACCELERATION,
                   'command': ACTUATOR_COMMAND, 'applied': APPLIED_FORCE}
 """The topic of each channel the recorder logs (see core.episode_log)."""
