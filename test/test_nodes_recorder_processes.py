@@ -25,6 +25,7 @@ require_rclpy()
 from node_processes import (  # noqa: E402
     node_env, NODES, rss_kb, start_mid_bag, start_nodes, stop, wait_for)
 from delay_lqr_ros.core.config import default_config_path  # noqa: E402
+from delay_lqr_ros.nodes.common.loop_publishers import GID_IN_MESSAGE_INFO  # noqa: E402
 from delay_lqr_ros.nodes.recorder.bag import (  # noqa: E402
     bag_files, MCAP_MAGIC, METADATA_FILE, partial_path)
 from delay_lqr_ros.nodes.recorder.files import (  # noqa: E402
@@ -187,8 +188,9 @@ def test_a_recorder_stopped_during_a_flood_of_forces_leaves_its_summary_and_a_wh
         setup, tmp_path, subprocess_env):
     # The recorder is flooded with applied forces while it records a real-time episode; a
     # SIGINT comes while the flood goes on. It keeps a bounded number of the forces (the
-    # others dropped and counted as a flood), so that it still writes its summary and closes
-    # or removes its bag before the teardown watchdog, and exits 1 (incomplete).
+    # others dropped and counted as a flood, or all refused as a stranger's), so that it still
+    # writes its summary and closes or removes its bag before the teardown watchdog, and exits
+    # 1 (incomplete).
     env = node_env(subprocess_env)
     out = tmp_path / 'out'
     processes = start_nodes(env, default_config_path(), out, [
@@ -214,7 +216,9 @@ def test_a_recorder_stopped_during_a_flood_of_forces_leaves_its_summary_and_a_wh
     assert 'Traceback' not in recorder_log and '[FATAL]' not in recorder_log, recorder_log
     summary = json.loads((out / SUMMARY_FILE).read_text())
     assert summary['reason'] == 'interrupted' and summary['complete'] is False, logs
-    assert summary['dropped']['recorder']['applied_force']['flood'] > 0, summary['dropped']
+    # Refused as a stranger's where a message says who published it (Kilted), else capped.
+    refused = 'stranger' if GID_IN_MESSAGE_INFO else 'flood'
+    assert summary['dropped']['recorder']['applied_force'][refused] > 0, summary['dropped']
     bag = out / BAG_DIR
     if BAG_DIR in summary['files']:
         data = mcap.read_bytes()

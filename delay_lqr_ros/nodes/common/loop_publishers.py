@@ -13,11 +13,11 @@ polled input in real time, :mod:`.polled`) carries it on Kilted (Jazzy's message
 takes the message info fails, ``SystemError``, both wheels).  :class:`PublisherCheck` then
 tells the loop's own publisher (the node :data:`..transport.topics.LOOP_PUBLISHER` names, in
 the node's namespace) from a stranger by the graph's endpoint GIDs, and the stranger's messages
-are dropped and counted.  Elsewhere (lockstep, Jazzy, a loop node renamed) a second publisher is
-detected and named, but its messages cannot be told from the loop's: the guard's rules
-(stamps, order, plausibility) drop what does not fit, and the rest is the operator's to stop.
-SROS2 access control (a permission per topic and node) is what keeps a stranger off a loop
-topic on a real rig; see docs/realtime.md.
+are dropped and counted.  Elsewhere (lockstep, the controller's ``state``, Jazzy, a loop node
+renamed) a second publisher is detected and named, but its messages cannot be told from the
+loop's: the guard's rules (stamps, order, plausibility) drop what does not fit, and the rest is
+the operator's to stop.  SROS2 access control (a permission per topic and node) is what keeps
+a stranger off a loop topic on a real rig; see docs/realtime.md.
 """
 
 import time
