@@ -30,6 +30,7 @@ Environment read by the tests:
     and run the executables installed there.
 """
 
+import contextlib
 import gc
 import importlib
 import os
@@ -169,6 +170,22 @@ def require_rclpy():
     if REQUIRE_ROS:
         return importlib.import_module('rclpy')
     return pytest.importorskip('rclpy')
+
+
+@contextlib.contextmanager
+def spinning(context, *nodes):
+    """Yield an executor of the stack spinning ``nodes``; then shut it down and destroy them."""
+    from delay_lqr_ros.nodes.common.executor import make_executor
+
+    executor = make_executor(context=context)
+    for node in nodes:
+        executor.add_node(node)
+    try:
+        yield executor
+    finally:
+        executor.shutdown()
+        for node in nodes:
+            node.destroy_node()
 
 
 def _subprocess_env():

@@ -14,7 +14,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_msgs.msg import String
 
-from delay_lqr_ros.nodes.common.executor import make_executor
+from conftest import spinning
 from delay_lqr_ros.nodes.recorder.node import RecorderNode
 from delay_lqr_ros.nodes.transport import topics, wire
 
@@ -49,15 +49,8 @@ def recorder_rig(ros_context, tmp_path, request, **parameters):
     recorder = RecorderNode(parameter_overrides=[
         Parameter(name, value=value) for name, value in parameters.items()], **options)
     source = Node('source', **options)
-    executor = make_executor(context=ros_context)
-    executor.add_node(recorder)
-    executor.add_node(source)
-    try:
+    with spinning(ros_context, recorder, source) as executor:
         yield recorder, source, executor
-    finally:
-        executor.shutdown()
-        recorder.destroy_node()
-        source.destroy_node()
 
 
 class LoopSource:

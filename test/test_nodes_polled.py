@@ -10,7 +10,7 @@ import time
 
 import pytest
 
-from conftest import require_rclpy
+from conftest import require_rclpy, spinning
 
 require_rclpy()
 
@@ -21,7 +21,6 @@ from sensor_msgs.msg import JointState  # noqa: E402
 
 from delay_lqr_ros.core.config import load_setup  # noqa: E402
 from delay_lqr_ros.harness import Episode  # noqa: E402
-from delay_lqr_ros.nodes.common.executor import make_executor  # noqa: E402
 from delay_lqr_ros.nodes.common.faults import InputGuard  # noqa: E402
 from delay_lqr_ros.nodes.common.polled import PolledInputs  # noqa: E402
 from delay_lqr_ros.nodes.transport import topics  # noqa: E402
@@ -47,15 +46,8 @@ def pair(ros_context):
     """Yield a PolledNode, a publishing node and an executor spinning both."""
     polled = PolledNode(ros_context)
     source = Node('polled_source', context=ros_context)
-    executor = make_executor(context=ros_context)
-    executor.add_node(polled)
-    executor.add_node(source)
-    try:
+    with spinning(ros_context, polled, source) as executor:
         yield polled, source, executor
-    finally:
-        executor.shutdown()
-        polled.destroy_node()
-        source.destroy_node()
 
 
 def wait_for(condition, executor=None):
