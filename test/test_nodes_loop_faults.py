@@ -297,10 +297,10 @@ def test_the_flood_tables_of_the_docs_are_those_the_benchmark_prints():
     section = text.split('\n## Floods and strangers on the loop', 1)[1].split('\n## ', 1)[0]
     headers = [line for line in section.splitlines()
                if line.split(' | ')[0] in ('| message', '| run')]
-    # The guard's table, then the floods' on a shared machine, on a quiet one, and on a quiet
-    # one with the polled inputs.
+    # The guard's table, then the floods' on a shared machine, on a quiet one, on a quiet one
+    # with the polled inputs (beside the code before), and with a stranger's refused.
     assert headers == ['| ' + ' | '.join(bench.GUARD_HEADER) + ' |'] + [
-        '| ' + ' | '.join(bench.FLOOD_HEADER) + ' |'] * 3
+        '| ' + ' | '.join(bench.FLOOD_HEADER) + ' |'] * 4
     floods = {line.split(' | ')[1] for line in section.splitlines()
               if line.startswith('| one process') or line.startswith('| four processes')}
     assert floods and floods - {'none'} <= set(bench.DEFAULT_FLOODS)
