@@ -112,22 +112,33 @@ def flood(namespace, topic, kind, rate, seconds):
     wire = state_format(3) if topic == topics.STATE else force_format(1)
     values = [float('nan')] * wire.width if kind == 'nan' else [1e-6] * wire.width
     age = round(LATE_S * 1e9) if kind == 'late' else 0
+    sent, took = publish_paced(pub, wire, values, rate, seconds, age)
+    print(json.dumps({'sent': sent, 'seconds': took}), flush=True)
+    node.destroy_node()
+    rclpy.shutdown()
+
+
+def publish_paced(pub, wire, values, rate, seconds, age_ns=0):
+    """Publish ``values`` in ``wire``'s layout at ``rate`` messages/s for ``seconds``.
+
+    Each is stamped ``age_ns`` before now, strictly increasing (a valid flood is not dropped as
+    a duplicate), 25 at a time between two looks at the clock.  Returns ``(sent, seconds it
+    took)``; a publish the middleware refuses is the flooder's own loss, not counted.
+    """
     sent, begin = 0, time.monotonic()
     while time.monotonic() - begin < seconds:
-        stamp = time.time_ns() - age
+        stamp = time.time_ns() - age_ns
         for _ in range(25):
-            stamp += 1   # strictly increasing: a valid flood is not dropped as a duplicate
+            stamp += 1
             try:
                 pub.publish(wire.encode(stamp, values))
-            except Exception:   # a middleware refusal is the flooder's own loss
+            except Exception:
                 continue
             sent += 1
         ahead = sent / rate - (time.monotonic() - begin)
         if ahead > 0:
             time.sleep(ahead)
-    print(json.dumps({'sent': sent, 'seconds': time.monotonic() - begin}), flush=True)
-    node.destroy_node()
-    rclpy.shutdown()
+    return sent, time.monotonic() - begin
 
 
 def start_flooder(namespace, spec, rate, seconds):

@@ -28,6 +28,7 @@ import subprocess
 import sys
 import time
 
+from bench_floods import publish_paced
 from bench_realtime import child_env, domain_option, print_table, use_domain
 
 TOPIC = 'bench_polled_flood'
@@ -49,18 +50,8 @@ def flooder(rate, lead, seconds):
     node = rclpy.create_node('bench_polled_flooder')
     pub = node.create_publisher(JointState, TOPIC, topics.LOOP_QOS)
     time.sleep(lead)
-    wire = force_format(1)
-    sent, begin, cpu = 0, time.monotonic(), time.process_time()
-    while time.monotonic() - begin < seconds:
-        stamp = time.time_ns()
-        for _ in range(25):
-            stamp += 1
-            pub.publish(wire.encode(stamp, [float('nan')]))
-            sent += 1
-        ahead = sent / rate - (time.monotonic() - begin)
-        if ahead > 0:
-            time.sleep(ahead)
-    wall = time.monotonic() - begin
+    cpu = time.process_time()
+    sent, wall = publish_paced(pub, force_format(1), [float('nan')], rate, seconds)
     print(json.dumps({'sent_per_s': sent / wall, 'cpu': (time.process_time() - cpu) / wall}),
           flush=True)
     node.destroy_node()

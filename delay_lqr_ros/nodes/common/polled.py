@@ -84,12 +84,18 @@ class PolledInputs:
                 period, timer_callback(self.take_polled), clock=wall_clock())
         return subscription
 
-    def create_loop_input(self, msg_type, topic, callback, qos, polled, period=POLL_PERIOD):
+    def create_loop_input(self, msg_type, topic, callback, qos, polled, period=POLL_PERIOD,
+                          arrival=True):
         """Create a raw subscription, polled (:meth:`create_polled_subscription`) or spun.
 
-        ``callback(data, received_ns)`` when polled, ``callback(data)`` when spun.
+        ``callback(data, received_ns)`` when polled, ``callback(data)`` when spun; with
+        ``arrival`` false ``callback(data)`` in both.
         """
         if polled:
+            if not arrival:
+                def take(data, _received, receive=callback):
+                    receive(data)
+                callback = take
             return self.create_polled_subscription(msg_type, topic, callback, qos, period)
         return self.create_subscription(msg_type, topic, callback, qos, raw=True)
 

@@ -217,7 +217,7 @@ class BagRecorder:
             Add the topic to the bag with its first message (a topic that may have none,
             ``adaptive_delay``, leaves no trace then).
         polled : bool
-            A subscription the node takes in its ticks (``create_polled_subscription`` of
+            A subscription the node takes in its ticks (``create_loop_input`` of
             :class:`..common.polled.PolledInputs`), not the executor.
 
         Returns
@@ -257,10 +257,7 @@ class BagRecorder:
             if len(pending) >= WRITE_EVERY:
                 self.flush()
             callback(data if raw else deserialize_message(data, msg_type))
-        if polled:
-            return node.create_polled_subscription(
-                msg_type, topic, lambda data, _received: receive(data), qos)
-        return node.create_subscription(msg_type, topic, receive, qos, raw=True)
+        return node.create_loop_input(msg_type, topic, receive, qos, polled, arrival=False)
 
     @property
     def closed(self):

@@ -159,10 +159,9 @@ class RecorderNode(AdaptiveDelayChannel, LoopChannels, EpisodeEnding, LoopNode):
                 if admit():
                     passed_on(data)
             callback = receive
-        if polled:
-            return self.create_polled_subscription(
-                msg_type, topic, lambda data, _received, receive=callback: receive(data), qos)
-        return self.create_subscription(msg_type, topic, callback, qos, raw=raw)
+        if raw:
+            return self.create_loop_input(msg_type, topic, callback, qos, polled, arrival=False)
+        return self.create_subscription(msg_type, topic, callback, qos)
 
     @property
     def arrivals(self):
